@@ -1,0 +1,60 @@
+"""``dime bench AREA``: measure the figures each part of the pipeline promises."""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from dime_cli.bench.report import BenchReport, update_docs
+from dime_cli.cli import app
+
+bench_app = typer.Typer(help="Benchmarks: figures as ratios against a baseline measured in the same run.",
+                        no_args_is_help=True)
+app.add_typer(bench_app, name="bench")
+console = Console()
+
+AREAS = {
+    "sim": "IK, the 300 Hz control step, tracking error and the MuJoCo backend against raw mj_step.",
+    "teleop": "Per-stage latency of camera -> model -> retargeting -> IK -> control, end-to-end fps, jitter.",
+    "record": "Recording cost per frame, its effect on control jitter, file size, read speed, crash recovery.",
+    "can": "The 300 Hz loop over the virtual CAN bus: period jitter, target-to-frame latency, CPU share.",
+    "learn": "INN query latency against brute-force numpy; VINN encoder training and embedding throughput.",
+}
+
+
+def _show(report: BenchReport, docs: Path | None) -> None:
+    table = Table(title=report.title)
+    for col in ("figure", "value", "baseline", "ratio", "goal", "met"):
+        table.add_column(col)
+    for f in report.figures:
+        met = "" if f.met is None else ("[green]yes[/]" if f.met else "[red]no[/]")
+        table.add_row(f.name, f"{f.value:.4g} {f.unit}", f.baseline,
+                      "" if f.ratio is None else f"{f.ratio:.3g}x", f.goal, met)
+    console.print(table)
+    for note in report.notes:
+        console.print(f"  [dim]{note}[/]")
+    if docs is not None:
+        update_docs(report, docs)
+        console.print(f"[dim]wrote the {report.area} section of {docs}[/]")
+
+
+def _make(area: str):
+    def command(
+        quick: bool = typer.Option(False, "--quick", help="A short run (for smoke tests); figures are noisier."),
+        docs: Path | None = typer.Option(
+            None, "--docs", help="Write the figures into this Markdown file (e.g. docs/benchmarks.md)."
+        ),
+    ) -> None:
+        module = importlib.import_module(f"dime_cli.bench.{area}")
+        _show(module.run(quick=quick), docs)
+
+    command.__doc__ = AREAS[area]
+    return command
+
+
+for _area in AREAS:
+    bench_app.command(_area, help=AREAS[_area])(_make(_area))

@@ -1,0 +1,206 @@
+"""The hand description: everything dime needs to know about one robot hand, loaded from a data file.
+
+A hand is a TOML file (see ``dime_cli/hand/data/allegro_right.toml``). Every field is validated on load and a
+malformed file is rejected with a one-line :class:`~dime_cli.errors.ConfigError` that names the file and field.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dime_cli.errors import ConfigError
+
+BUNDLED_HANDS = ("allegro_right", "allegro_left")
+
+
+@dataclass(frozen=True)
+class Finger:
+    """One finger (or the thumb) of the hand."""
+
+    name: str
+    """Finger name: index, middle, ring, thumb."""
+    joints: tuple[str, ...]
+    """MJCF joint names, proximal to distal, in the hand's command order."""
+    tip_body: str
+    """MJCF body at the end of the finger."""
+    tip_offset: tuple[float, float, float]
+    """Fingertip centre in the tip body frame (m)."""
+
+
+@dataclass(frozen=True)
+class HandDescription:
+    """A validated hand description."""
+
+    name: str
+    """Identifier, e.g. ``allegro_right``."""
+    side: str
+    """``right`` or ``left``."""
+    menagerie_robot: str
+    """MuJoCo Menagerie model folder, e.g. ``wonik_allegro``."""
+    menagerie_entry: str
+    """Entry point of that model, e.g. ``right_hand``."""
+    palm_body: str
+    """The body fixed to the wrist."""
+    wrist_in_palm: np.ndarray
+    """Orientation (w, x, y, z) of the wrist frame in the palm body frame."""
+    fingers: tuple[Finger, ...]
+    """Fingers in command order; the last one is the thumb."""
+    torque_limit: np.ndarray
+    """Per-joint torque clamp (N m)."""
+    velocity_limit: np.ndarray
+    """Per-joint velocity limit (rad/s)."""
+    soft_margin: float
+    """Margin inside the hard joint range that targets never cross (rad)."""
+    kp: np.ndarray
+    """Per-joint proportional gain (N m / rad)."""
+    kd: np.ndarray
+    """Per-joint derivative gain (N m s / rad)."""
+    home: np.ndarray
+    """A comfortable open pose (rad)."""
+    armature: float = 0.0
+    """Reflected motor inertia added to every joint in simulation (kg m^2)."""
+    joint_damping: float = 0.0
+    """Passive joint damping in simulation (N m s / rad)."""
+    source: str = field(default="", compare=False)
+    """The file this description was loaded from."""
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """All joint names in command order."""
+        return tuple(j for f in self.fingers for j in f.joints)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def finger_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.fingers)
+
+    @property
+    def site_names(self) -> tuple[str, ...]:
+        """Names of the fingertip sites dime adds to the model."""
+        return tuple(f"{f.name}_tip" for f in self.fingers)
+
+
+def load_hand(name_or_path: str | Path = "allegro_right") -> HandDescription:
+    """Load a bundled hand by name (``allegro_right``, ``allegro_left``) or a hand file by path."""
+    path = Path(name_or_path)
+    if path.suffix != ".toml" and str(name_or_path) in BUNDLED_HANDS:
+        text = resources.files("dime_cli.hand").joinpath(f"data/{name_or_path}.toml").read_text()
+        return parse_hand(text, source=f"{name_or_path} (bundled)")
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such hand file (bundled hands: {', '.join(BUNDLED_HANDS)})")
+    return parse_hand(path.read_text(), source=str(path))
+
+
+def parse_hand(text: str, source: str = "<string>") -> HandDescription:
+    """Parse and validate a hand description from TOML text."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML ({exc})") from None
+    v = _Validator(raw, source)
+    fingers = []
+    for i, f in enumerate(v.get("fingers", list)):
+        fv = _Validator(f, source, prefix=f"fingers[{i}].")
+        joints = tuple(fv.get("joints", list))
+        if not joints or not all(isinstance(j, str) for j in joints):
+            raise ConfigError(f"{source}: field 'fingers[{i}].joints' must be a non-empty list of joint names")
+        fingers.append(
+            Finger(
+                name=fv.get("name", str),
+                joints=joints,
+                tip_body=fv.get("tip_body", str),
+                tip_offset=tuple(fv.vector("tip_offset", 3)),
+            )
+        )
+    if len(fingers) < 2:
+        raise ConfigError(f"{source}: field 'fingers' must list at least two fingers")
+    names = [f.name for f in fingers]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"{source}: field 'fingers' has duplicate finger names {names}")
+    n = sum(len(f.joints) for f in fingers)
+    side = v.get("side", str)
+    if side not in ("right", "left"):
+        raise ConfigError(f"{source}: field 'side' must be 'right' or 'left', got {side!r}")
+    torque = v.vector("limits.torque", n, positive=True)
+    quat = v.vector("wrist.wrist_in_palm", 4)
+    if abs(np.linalg.norm(quat) - 1.0) > 1e-6:
+        raise ConfigError(f"{source}: field 'wrist.wrist_in_palm' must be a unit quaternion (w, x, y, z)")
+    return HandDescription(
+        name=v.get("name", str),
+        side=side,
+        menagerie_robot=v.get("model.menagerie_robot", str),
+        menagerie_entry=v.get("model.menagerie_entry", str),
+        palm_body=v.get("model.palm_body", str),
+        wrist_in_palm=quat,
+        fingers=tuple(fingers),
+        torque_limit=torque,
+        velocity_limit=v.vector("limits.velocity", n, positive=True),
+        soft_margin=float(v.number("limits.soft_margin", minimum=0.0)),
+        kp=v.vector("gains.kp", n, positive=True),
+        kd=v.vector("gains.kd", n, nonnegative=True),
+        home=v.vector("poses.home", n),
+        armature=float(v.number("model.armature", minimum=0.0, default=0.0)),
+        joint_damping=float(v.number("model.joint_damping", minimum=0.0, default=0.0)),
+        source=source,
+    )
+
+
+class _Validator:
+    """Reads dotted fields from a parsed TOML table and raises one-line errors naming them."""
+
+    def __init__(self, raw: Any, source: str, prefix: str = "") -> None:
+        if not isinstance(raw, dict):
+            raise ConfigError(f"{source}: field '{prefix.rstrip('.') or '<root>'}' must be a table")
+        self.raw, self.source, self.prefix = raw, source, prefix
+
+    def _lookup(self, key: str, default: Any = ...) -> Any:
+        node: Any = self.raw
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                if default is not ...:
+                    return default
+                raise ConfigError(f"{self.source}: missing field '{self.prefix}{key}'")
+            node = node[part]
+        return node
+
+    def get(self, key: str, kind: type) -> Any:
+        value = self._lookup(key)
+        if not isinstance(value, kind):
+            raise ConfigError(
+                f"{self.source}: field '{self.prefix}{key}' must be a {kind.__name__}, got {type(value).__name__}"
+            )
+        return value
+
+    def number(self, key: str, minimum: float | None = None, default: Any = ...) -> float:
+        value = self._lookup(key, default)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{self.source}: field '{self.prefix}{key}' must be a number, got {value!r}")
+        if minimum is not None and value < minimum:
+            raise ConfigError(f"{self.source}: field '{self.prefix}{key}' must be >= {minimum}, got {value}")
+        return float(value)
+
+    def vector(self, key: str, n: int, positive: bool = False, nonnegative: bool = False) -> np.ndarray:
+        value = self._lookup(key)
+        ok = isinstance(value, list) and all(
+            isinstance(x, int | float) and not isinstance(x, bool) for x in value
+        )
+        if not ok or len(value) != n:
+            raise ConfigError(f"{self.source}: field '{self.prefix}{key}' must be a list of {n} numbers")
+        arr = np.asarray(value, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            raise ConfigError(f"{self.source}: field '{self.prefix}{key}' must be finite")
+        if positive and np.any(arr <= 0):
+            raise ConfigError(f"{self.source}: field '{self.prefix}{key}' must be all > 0")
+        if nonnegative and np.any(arr < 0):
+            raise ConfigError(f"{self.source}: field '{self.prefix}{key}' must be all >= 0")
+        arr.setflags(write=False)
+        return arr
