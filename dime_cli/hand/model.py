@@ -124,7 +124,16 @@ class HandIndex:
         self.range = model.jnt_range[jids].copy()
         if np.any(self.motors < 0) or np.any(self.sites < 0):
             raise DimeError("the model lacks dime's hand motors or fingertip sites: build it with dime_cli.hand.model")
+        # Contiguous addresses become slices: basic indexing is several times cheaper in the 300 Hz loop.
+        self.qpos, self.qvel, self.motors = (_as_slice(a) for a in (self.qpos, self.qvel, self.motors))
 
     def fingertips(self, data: mujoco.MjData) -> np.ndarray:
         """Fingertip positions (n_fingers x 3) in the wrist frame (== world frame in dime's scenes)."""
         return data.site_xpos[self.sites].copy()
+
+
+def _as_slice(addresses: np.ndarray) -> np.ndarray | slice:
+    """``addresses`` as a slice when they are consecutive, else unchanged."""
+    if addresses.size and np.all(np.diff(addresses) == 1) and addresses[0] >= 0:
+        return slice(int(addresses[0]), int(addresses[-1]) + 1)
+    return addresses
