@@ -97,7 +97,7 @@ def scene_spec(desc: HandDescription, shadow_size: int = 1024) -> mujoco.MjSpec:
         name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], pos=[0, 0, -0.12], material="floor"
     )
     world.add_camera(name="top", pos=[0.06, 0.0, 0.42], xyaxes=[0, -1, 0, 1, 0, 0])
-    world.add_camera(name="side", pos=[0.32, -0.32, 0.26], xyaxes=[0.707, 0.707, 0, -0.35, 0.35, 0.87])
+    world.add_camera(name="side", pos=[0.24, -0.2, 0.2], xyaxes=[0.7071, 0.7071, 0.0, -0.3796, 0.3796, 0.8436])
     return spec
 
 

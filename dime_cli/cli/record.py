@@ -1,0 +1,52 @@
+"""``dime record``: teleoperation plus recording, one MCAP episode per demonstration."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from dime_cli.cli import app
+from dime_cli.cli import options as o
+from dime_cli.errors import DimeError
+
+
+@app.command()
+def record(
+    out: Path = typer.Option(Path("episodes"), "--out", "-o", help="Folder for the episode files (.mcap)."),
+    count: int = typer.Option(1, "--count", "-n", min=1, help="Episodes to record (seeds seed, seed+1, ...)."),
+    operator: str = typer.Option("human", "--operator", help="human (teleoperated from --source) or scripted "
+                                 "(the task's scripted operator: no camera, the learn extra's demonstrations)."),
+    max_seconds: float | None = typer.Option(None, "--max-seconds", help="End an episode after this long "
+                                             "(default: the task's 60 s limit)."),
+    robot_image_hz: float = typer.Option(5.0, "--robot-image-hz", help="Rate of the rendered robot image (0: none)."),
+    source: str = o.SOURCE, task: str = o.TASK, hand: str = o.HAND, backend: str = o.BACKEND,
+    can_interface: str = o.CAN_INTERFACE, can_channel: str = o.CAN_CHANNEL, dry_run: bool = o.DRY_RUN,
+    retargeter: str = o.RETARGETER, profile: Path | None = o.PROFILE, hand_model: Path | None = o.HAND_MODEL,
+    headless: bool = o.HEADLESS, seed: int = o.SEED, duration: float | None = o.DURATION,
+    realtime: bool | None = o.REALTIME,
+) -> None:
+    """Record demonstrations: an episode ends on success, drop, timeout or the operator's key.
+
+    Keys (terminal or viewer): space starts an episode, s saves it now, d discards it, q quits.
+    Examples: `dime record --task rotate --source 0 --out episodes/`;
+    `dime record --task rotate --source demo --headless --out episodes/`;
+    `dime record --operator scripted --task rotate --count 30 --out episodes/`.
+    """
+    from dime_cli.teleop.recording import RecordConfig, record_episodes
+
+    if operator not in ("human", "scripted"):
+        raise DimeError(f"--operator must be 'human' or 'scripted', got {operator!r}")
+    config = o.teleop_config(source, task, hand, backend, can_interface, can_channel, dry_run, retargeter, profile,
+                             hand_model, headless, None, seed, duration, realtime)
+    rec = RecordConfig(out=out, count=count, operator=operator, robot_image_hz=robot_image_hz,
+                       max_seconds=max_seconds)
+    policy = None
+    if operator == "scripted":
+        from dime_cli.learn.scripted import scripted_operator
+
+        if config.task is None:
+            raise DimeError("--operator scripted needs a task (--task flip, spin or rotate)")
+        policy = scripted_operator(config.task)
+        config.source, config.headless, config.realtime = "clock", True, False
+    record_episodes(config, rec, operator=policy)

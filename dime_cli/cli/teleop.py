@@ -1,0 +1,29 @@
+"""``dime teleop``: drive the hand from one RGB camera (or a video / landmark file) with live feedback."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dime_cli.cli import app
+from dime_cli.cli import options as o
+
+
+@app.command()
+def teleop(
+    source: str = o.SOURCE, task: str = o.TASK, hand: str = o.HAND, backend: str = o.BACKEND,
+    can_interface: str = o.CAN_INTERFACE, can_channel: str = o.CAN_CHANNEL, dry_run: bool = o.DRY_RUN,
+    retargeter: str = o.RETARGETER, profile: Path | None = o.PROFILE, hand_model: Path | None = o.HAND_MODEL,
+    headless: bool = o.HEADLESS, out: Path | None = o.OUT, seed: int = o.SEED, duration: float | None = o.DURATION,
+    realtime: bool | None = o.REALTIME,
+) -> None:
+    """Teleoperate the hand: camera -> hand-keypoint model -> retargeting -> IK -> 300 Hz torque control.
+
+    Examples: `dime teleop --source demo --headless --out demo.mp4` (no camera needed);
+    `dime teleop --task rotate --source 0` (webcam, MuJoCo viewer);
+    `dime teleop --backend can --can-interface pcan --can-channel PCAN_USBBUS1` (the real hand).
+    """
+    from dime_cli.teleop.app import run_teleop
+
+    config = o.teleop_config(source, task, hand, backend, can_interface, can_channel, dry_run, retargeter, profile,
+                             hand_model, headless, out, seed, duration, realtime)
+    run_teleop(config)

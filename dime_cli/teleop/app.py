@@ -1,0 +1,112 @@
+"""``dime teleop`` as a function: a session plus live feedback (viewer or video) and the rich status panel."""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+
+import cv2
+import numpy as np
+from rich.console import Console
+from rich.live import Live
+
+from dime_cli.errors import DimeError
+from dime_cli.render import Renderer, VideoWriter, has_display
+from dime_cli.teleop.session import FrameResult, TeleopConfig, TeleopSession
+from dime_cli.teleop.status import LoopStatus, render_panel, summary_table
+from dime_cli.teleop.view import add_skeleton, add_spheres, blank_canvas, draw_landmarks, side_by_side
+
+
+class SideBySide:
+    """Writes the side-by-side view (camera with landmarks | rendered hand with targets) to an mp4."""
+
+    def __init__(self, session: TeleopSession, path: Path, size: tuple[int, int]) -> None:
+        self.session = session
+        self.size = size
+        self.renderer = Renderer(session.model, width=size[0], height=size[1], camera="side")
+        fps = getattr(session.source, "fps", 30.0) or 30.0
+        self.video = VideoWriter(path, fps, (2 * size[0], size[1]))
+
+    def __call__(self, session: TeleopSession, result: FrameResult) -> None:
+        with session.timer.time("render"):
+            w, h = self.size
+            image = result.frame.image
+            camera = cv2.cvtColor(image, cv2.COLOR_BGR2RGB) if image is not None else blank_canvas(w, h)
+            camera = cv2.resize(camera, (w, h), interpolation=cv2.INTER_AREA)
+            s = result.status
+            camera = draw_landmarks(camera, result.landmarks, f"{s.tracking}  frame {s.frame}")
+            targets = result.targets
+
+            def decorate(scene) -> None:
+                add_spheres(scene, targets, 0.007, (1.0, 0.3, 0.2, 0.5))
+
+            with session.lock:
+                robot = self.renderer.render(session.sim.data, decorate)
+            self.video.write(side_by_side(camera, robot))
+
+    def close(self, ok: bool) -> Path | None:
+        self.renderer.close()
+        if ok:
+            return self.video.close()
+        self.video.abort()
+        return None
+
+
+class Viewer:
+    """The interactive MuJoCo viewer, with the operator's skeleton drawn beside the robot hand."""
+
+    def __init__(self, session: TeleopSession, key_callback=None) -> None:
+        import mujoco.viewer
+
+        self.handle = mujoco.viewer.launch_passive(session.model, session.sim.data, key_callback=key_callback,
+                                                   show_left_ui=False, show_right_ui=False)
+
+    def __call__(self, session: TeleopSession, result: FrameResult) -> bool:
+        if not self.handle.is_running():
+            return True
+        with session.timer.time("render"), session.lock:
+            scene = self.handle.user_scn
+            scene.ngeom = 0
+            add_spheres(scene, result.targets, 0.007, (1.0, 0.3, 0.2, 0.5))
+            if result.landmarks is not None:
+                add_skeleton(scene, result.landmarks, origin=np.array([0.05, -0.25, 0.05]))
+            self.handle.sync()
+        return False
+
+    def close(self, ok: bool) -> None:
+        self.handle.close()
+
+
+def run_teleop(config: TeleopConfig, console: Console | None = None, session: TeleopSession | None = None,
+               title: str = "dime teleop") -> LoopStatus:
+    """Run teleoperation with live feedback until the source ends or the operator stops; returns the last status."""
+    console = console or Console()
+    session = session or TeleopSession(config)
+    feedback: SideBySide | Viewer | None = None
+    if config.out is not None:
+        feedback = SideBySide(session, Path(config.out), config.view_size)
+    elif not config.headless:
+        if not has_display():
+            raise DimeError("no display for the viewer: use --headless (with --out clip.mp4 to see the run)")
+        feedback = Viewer(session)
+    ok = False
+    try:
+        with Live(render_panel(session.status, session.timer, title), console=console, refresh_per_second=4,
+                  transient=False) as live:
+
+            def on_frame(s: TeleopSession, result: FrameResult) -> bool:
+                stop = bool(feedback(s, result)) if feedback is not None else False
+                if result.status.frame % 3 == 0:
+                    live.update(render_panel(s.status, s.timer, title))
+                return stop
+
+            with contextlib.suppress(KeyboardInterrupt):
+                session.run(on_frame)
+            live.update(render_panel(session.status, session.timer, title))
+        ok = True
+    finally:
+        written = feedback.close(ok) if feedback is not None else None
+    console.print(summary_table(session.timer))
+    if written is not None:
+        console.print(f"wrote [bold]{written}[/] ({session.status.frame} frames)")
+    return session.status

@@ -1,0 +1,224 @@
+"""``dime record`` as functions: the teleop loop with a :class:`~dime_cli.episodes.recorder.Recorder` attached.
+
+:class:`EpisodeLogger` hooks into a :class:`TeleopSession` and sends every stream to the recorder: joint states at
+the control rate, and per camera frame the camera image, landmarks, targets, measured fingertips, the object pose,
+the task status, and a rendered robot image at 5 Hz (the paper's robot image; VINN learns from it). The writer
+samples the 5 Hz (state, action) transitions and applies the 2 cm filter itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
+
+from dime_cli.episodes.recorder import EpisodeMeta, EpisodeSummary, Recorder, encode_jpeg, episode_path
+from dime_cli.episodes.writer import EpisodeWriter
+from dime_cli.errors import DimeError
+from dime_cli.render import Renderer, has_display
+from dime_cli.teleop.keys import DISCARD, HINT, QUIT, SAVE, START, KeyReader
+from dime_cli.teleop.session import FrameResult, Operator, TeleopConfig, TeleopSession
+from dime_cli.teleop.status import render_panel
+
+
+@dataclass
+class RecordConfig:
+    """Options of ``dime record`` beyond the teleop ones."""
+
+    out: Path = Path("episodes")
+    """Folder for the episode files (created if missing)."""
+    count: int = 1
+    """Episodes to record (each reset with seed, seed + 1, ...)."""
+    operator: str = "human"
+    """``human`` (teleoperated from the source) or ``scripted`` (the task's scripted operator)."""
+    robot_image_hz: float = 5.0
+    """Rate of the rendered robot image (the paper records it with each 5 Hz transition)."""
+    robot_image_size: tuple[int, int] = (128, 128)
+    """Size (width, height) of the robot image."""
+    camera_jpeg_quality: int = 80
+    """JPEG quality of the stored camera frames."""
+    max_seconds: float | None = None
+    """End an episode after this long (backend time); None: the task's own time limit."""
+
+
+class EpisodeLogger:
+    """Sends a session's streams to a recorder; times are backend seconds since the episode start."""
+
+    def __init__(self, session: TeleopSession, recorder: Recorder, config: RecordConfig) -> None:
+        self.session, self.recorder, self.config = session, recorder, config
+        self.origin = session.backend.read().stamp
+        self.renderer = Renderer(session.model, *config.robot_image_size, camera="side") \
+            if config.robot_image_hz > 0 else None
+        self._next_image = 0.0
+
+    def attach(self) -> None:
+        self.session.state_hooks.append(self.on_state)
+        self.session.frame_hooks.append(self.on_frame)
+
+    def detach(self) -> None:
+        self.session.state_hooks.remove(self.on_state)
+        self.session.frame_hooks.remove(self.on_frame)
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+
+    def on_state(self, state) -> None:
+        self.recorder.log_joint_state(state.stamp - self.origin, state)
+
+    def on_frame(self, session: TeleopSession, result: FrameResult) -> bool:
+        with session.timer.time("record"):
+            rec = self.recorder
+            t = result.state.stamp - self.origin
+            if result.frame.image is not None:
+                rec.log_camera(t, encode_jpeg(result.frame.image, self.config.camera_jpeg_quality))
+            rec.log_landmarks(t, result.landmarks)
+            rec.log_targets(t, result.targets)
+            rec.log_fingertips(t, result.fingertips)
+            status = result.task_status
+            if status is not None:
+                obj = status.state
+                rec.log_object(t, obj.position, obj.quat, obj.angle)
+                rec.log_status(t, {"reward": status.rewards["total"], "terms": status.rewards,
+                                   "success": status.success, "dropped": status.dropped, "time": status.time})
+            if self.renderer is not None and t >= self._next_image:
+                self._next_image = t + 1.0 / self.config.robot_image_hz
+                with session.lock:
+                    rgb = self.renderer.render(session.sim.data)
+                rec.log_robot_image(t, encode_jpeg(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)))
+        return False
+
+
+def _meta(session: TeleopSession, config: RecordConfig, seed: int) -> EpisodeMeta:
+    from dime_cli.retarget.calibration import default_profile_path
+
+    tc = session.config
+    profile = Path(tc.profile) if tc.profile else default_profile_path()
+    return EpisodeMeta(
+        task=tc.task or "none", seed=seed, operator=config.operator, calibration=profile.stem,
+        calibration_file=profile if config.operator == "human" else None, backend=tc.backend, hand=session.desc.name,
+        joint_names=session.desc.joint_names, camera_hz=getattr(session.source, "fps", 30.0) or 30.0,
+        source=tc.source, retargeter=tc.retargeter if config.operator == "human" else "scripted",
+        clock_origin=session.backend.read().stamp,
+    )
+
+
+def _outcome(session: TeleopSession, stopped_by_operator: bool) -> dict:
+    status = session.last_task_status
+    if status is None:
+        return {"status": "operator" if stopped_by_operator else "source_end", "success": False}
+    kind = ("success" if status.success else "dropped" if status.dropped else "timeout" if status.timed_out
+            else "operator" if stopped_by_operator else "source_end")
+    return {"status": kind, "success": bool(status.success), "dropped": bool(status.dropped),
+            "duration_s": round(status.time, 3), "reward": status.rewards["total"],
+            "angle_deg": round(float(status.state.angle) * 57.29577951308232, 2)}
+
+
+def record_episodes(teleop: TeleopConfig, config: RecordConfig, operator: Operator | None = None,
+                    console: Console | None = None, keys: KeyReader | None = None) -> list[EpisodeSummary]:
+    """Record ``config.count`` episodes; each ends on success, drop, timeout, ``max_seconds``, the source's end, or
+    the operator's key (s saves now, d discards, q quits). With a terminal or a viewer, each episode waits for space
+    to start, so the operator can get ready while the hand already follows them."""
+    console = console or Console()
+    if teleop.task is None:
+        raise DimeError("dime record needs a task (--task flip, spin or rotate)")
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    teleop.stop_when_done = True
+    summaries: list[EpisodeSummary] = []
+    keys = keys or KeyReader(enabled=False if operator is not None or teleop.headless else None)
+    with keys, TeleopSession(teleop, operator=operator) as session:
+        viewer = None
+        if not teleop.headless and has_display():
+            from dime_cli.teleop.app import Viewer
+
+            viewer = Viewer(session, key_callback=keys.viewer_callback)
+        interactive = keys.enabled or viewer is not None
+        try:
+            for i in range(config.count):
+                title = f"dime record {i + 1}/{config.count}"
+                summary, action = _record_one(session, config, i, title, console, keys, viewer, interactive)
+                if summary is not None:
+                    summaries.append(summary)
+                    console.print(f"episode {i + 1}/{config.count}: [bold]{summary.status}[/] {summary.duration:.1f} s,"
+                                  f" {summary.frames_kept}/{summary.frames_raw} transitions kept -> {summary.path}")
+                if action == QUIT:
+                    break
+                if session.source_ended and operator is None:
+                    if i + 1 < config.count:
+                        console.print("[yellow]the source ended: no more episodes to record[/]")
+                    break
+        finally:
+            if viewer is not None:
+                viewer.close(True)
+    console.print(summary_table(summaries))
+    return summaries
+
+
+def _record_one(session: TeleopSession, config: RecordConfig, i: int, title: str, console: Console, keys: KeyReader,
+                viewer, interactive: bool) -> tuple[EpisodeSummary | None, str | None]:
+    seed = session.config.seed if i == 0 else session.config.seed + 1
+    session.config.seed = seed
+    session.reset()
+    action: list[str | None] = [None]
+    status = session.status
+
+    with Live(render_panel(status, session.timer, title), console=console, refresh_per_second=4,
+              transient=True) as live:
+        def hook(wanted: set[str]):
+            def on_frame(s: TeleopSession, r: FrameResult) -> bool:
+                if viewer is not None and viewer(s, r):
+                    action[0] = QUIT
+                got = keys.poll()
+                if got in wanted:
+                    action[0] = got
+                if r.status.frame % 5 == 0:
+                    live.update(render_panel(s.status, s.timer, title))
+                return action[0] is not None
+            return on_frame
+
+        if interactive:
+            status.extra = {"episode": f"{i + 1}/{config.count}  seed {seed}: press space to start", "keys": HINT}
+            try:
+                session.run(hook({START, QUIT}))
+            except KeyboardInterrupt:
+                action[0] = QUIT
+            if action[0] != START:
+                return None, QUIT
+            action[0] = None
+        writer = EpisodeWriter(episode_path(config.out, session.config.task), _meta(session, config, seed))
+        logger = EpisodeLogger(session, writer, config)
+        logger.attach()
+        start = session.backend.read().stamp
+
+        def too_long() -> bool:
+            return config.max_seconds is not None and session.backend.read().stamp - start > config.max_seconds
+
+        status.extra = {"episode": f"{i + 1}/{config.count}  seed {seed}: RECORDING", "keys": HINT}
+        try:
+            session.run(hook({SAVE, DISCARD, QUIT}), should_stop=too_long)
+        except KeyboardInterrupt:
+            action[0] = QUIT
+        finally:
+            logger.detach()
+    if action[0] == DISCARD:
+        writer.discard()
+        console.print(f"episode {i + 1}: discarded")
+        return None, DISCARD
+    return writer.close(_outcome(session, action[0] is not None)), action[0]
+
+
+def summary_table(summaries: list[EpisodeSummary]) -> Table:
+    """The end-of-run table of recorded episodes."""
+    table = Table(title="recorded episodes")
+    for col in ("file", "outcome", "duration s", "transitions (kept/5 Hz)", "size KiB"):
+        table.add_column(col)
+    for s in summaries:
+        table.add_row(s.path.name, s.status, f"{s.duration:.1f}", f"{s.frames_kept}/{s.frames_raw}",
+                      f"{s.size / 1024:.0f}")
+    ok = sum(s.status == "success" for s in summaries)
+    table.caption = f"{ok}/{len(summaries)} successful"
+    return table

@@ -1,0 +1,322 @@
+"""The teleoperation loop: frames -> hand-keypoint model -> retargeting -> IK -> 300 Hz torque control -> hand.
+
+One process. Two ways to keep time:
+
+- **real time** (webcam, the CAN hand): a :class:`~dime_cli.control.clock.ControlThread` runs the 300 Hz torque loop
+  while the main thread does perception at camera rate and hands new joint goals over;
+- **lockstep** (video and landmark files, replay, tests): after each camera frame the backend is stepped through
+  exactly the control periods that fit in one frame interval, so a run is deterministic and as fast as the CPU allows.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dime_cli.control.backend import HandBackend, JointState
+from dime_cli.control.clock import ControlThread, RealtimeBackend
+from dime_cli.control.controller import ControllerConfig, HandController
+from dime_cli.control.mujoco_backend import MujocoBackend
+from dime_cli.errors import DimeError
+from dime_cli.hand import load_hand
+from dime_cli.hand.description import HandDescription
+from dime_cli.hand.model import compile_spec, scene_spec
+from dime_cli.perception.types import Frame, HandLandmarks
+from dime_cli.retarget.pipeline import RetargetOutput
+from dime_cli.teleop.stats import StageTimer
+from dime_cli.teleop.status import LoopStatus
+
+
+@dataclass
+class TeleopConfig:
+    """Options of a teleoperation run (``dime teleop`` and ``dime record`` share them)."""
+
+    source: str = "demo"
+    """Frame source: a webcam index ("0"), a video file, an image folder, a landmark file (.npy/.jsonl), or "demo"."""
+    task: str | None = "rotate"
+    """Task scene (flip, spin, rotate), or None for the hand alone."""
+    hand: str = "allegro_right"
+    """Bundled hand name or a hand TOML file."""
+    backend: str = "mujoco"
+    """Hand backend: mujoco (simulated) or can (the real Allegro hand, or its emulator with can_interface=virtual)."""
+    can_interface: str = "pcan"
+    """python-can interface for the CAN backend: pcan, socketcan or virtual (the emulator)."""
+    can_channel: str = "PCAN_USBBUS1"
+    """CAN channel, e.g. PCAN_USBBUS1 or can0."""
+    dry_run: bool = False
+    """CAN backend: print the frames it would send instead of sending them."""
+    retargeter: str = "planar"
+    """Retargeting: planar (the paper's calibrated linear map, fixed height) or spatial (3-D, from world landmarks)."""
+    profile: str | None = None
+    """Calibration profile file; None uses the bundled default profile."""
+    hand_model: str | None = None
+    """MediaPipe hand model bundle (.task) or folder; None: $DIME_HAND_MODEL, then the user cache."""
+    realtime: bool | None = None
+    """Pace the control loop to wall-clock time; None: yes for webcams and the CAN hand, no (lockstep) for files."""
+    headless: bool = False
+    """No windows; with ``out`` the side-by-side view is written to a video instead."""
+    out: Path | None = None
+    """Side-by-side video (camera with landmarks | rendered hand), mp4."""
+    view_size: tuple[int, int] = (320, 240)
+    """Size (width, height) of each half of the side-by-side view."""
+    seed: int = 0
+    """Seed of the task's reset."""
+    duration: float | None = None
+    """Stop after this many seconds of source time; None runs to the end of the source (or Ctrl-C)."""
+    stop_when_done: bool = False
+    """End the run when the task succeeds, drops its object or times out."""
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    """Settings of the torque controller and IK."""
+
+    def is_live(self) -> bool:
+        return self.source.isdigit()
+
+
+@dataclass
+class FrameResult:
+    """What one camera frame produced, for hooks (the recorder) and tests."""
+
+    frame: Frame
+    landmarks: HandLandmarks | None
+    targets: np.ndarray
+    state: JointState
+    fingertips: np.ndarray
+    task_status: object | None
+    status: LoopStatus
+
+
+FrameHook = Callable[["TeleopSession", FrameResult], bool | None]
+"""Called after every frame; returning True ends the run."""
+StateHook = Callable[[JointState], None]
+"""Called after every control step with the joint state (at 300 Hz)."""
+Operator = Callable[["TeleopSession", Frame], np.ndarray]
+"""Replaces perception and retargeting: fingertip targets (4 x 3, wrist frame) for a frame (a scripted operator)."""
+
+
+class TeleopSession:
+    """Builds the pipeline from a :class:`TeleopConfig` and runs it; every part is an attribute for tests and hooks."""
+
+    def __init__(self, config: TeleopConfig, operator: Operator | None = None) -> None:
+        from dime_cli.perception.sources import open_source
+        from dime_cli.retarget import build_pipeline
+
+        self.config = config
+        self.operator = operator
+        self.desc: HandDescription = load_hand(config.hand)
+        self.task = None
+        if config.task:
+            from dime_cli.tasks import make_task
+
+            self.task = make_task(config.task)
+            self.model = self.task.build(self.desc)
+        else:
+            self.model = compile_spec(scene_spec(self.desc))
+        self.sim = MujocoBackend(self.desc, self.model)
+        self.source = open_source(config.source)
+        self.keypoints = None  # created on the first camera image, so landmark files need no model
+        self.pipeline = build_pipeline(config.retargeter, config.profile, self.desc)
+        self.controller = HandController(self.desc, config.controller)
+        self.realtime = config.realtime if config.realtime is not None else (config.is_live() or config.backend == "can")
+        self.backend = self._make_backend()
+        self.timer = StageTimer()
+        self.status = LoopStatus(task=config.task or "", backend=config.backend)
+        self.lock = threading.Lock()
+        self.state_hooks: list[StateHook] = []
+        self.frame_hooks: list[FrameHook] = []
+        self.targets = np.zeros((len(self.desc.fingers), 3))
+        self.last_task_status = None
+        self._thread: ControlThread | None = None
+        self._last_periods = np.zeros(0)
+        self._frames = None
+        self.source_ended = False
+        self.reset()
+
+    # ---- set-up ----
+    def _make_backend(self) -> HandBackend:
+        if self.config.backend == "mujoco":
+            return RealtimeBackend(self.sim) if self.realtime else self.sim
+        if self.config.backend == "can":
+            from dime_cli.can import open_can_backend
+
+            return open_can_backend(self.config.can_interface, self.config.can_channel, self.desc,
+                                    dry_run=self.config.dry_run)
+        raise DimeError(f"--backend must be 'mujoco' or 'can', got {self.config.backend!r}")
+
+    def reset(self) -> None:
+        """Reset the scene (seeded) and the controller; the hand starts at the task posture and holds it."""
+        if self.task is not None:
+            self.task.reset(self.sim.data, seed=self.config.seed)
+            q0 = self.task.posture()
+        else:
+            self.sim.set_joint_positions(self.desc.home)
+            q0 = self.desc.home
+        self.controller.reset()
+        self.controller.set_joint_targets(q0)
+        self.targets = self.controller.ik.fingertips(q0)
+        self.pipeline.reset()
+        self.frame_index = 0
+
+    def _keypoint_model(self):
+        if self.keypoints is None:
+            from dime_cli.perception.hand_tracker import MediaPipeHandTracker
+
+            self.keypoints = MediaPipeHandTracker(self.config.hand_model)
+        return self.keypoints
+
+    # ---- one frame ----
+    def process_frame(self, frame: Frame) -> FrameResult:
+        """Perception, retargeting and IK for one frame, then (lockstep) the control periods of one frame interval."""
+        timer = self.timer
+        landmarks = frame.landmarks
+        if self.operator is not None:
+            with timer.time("retarget"):
+                out = RetargetOutput(np.asarray(self.operator(self, frame), dtype=float), "scripted")
+        else:
+            if frame.image is not None and landmarks is None:
+                with timer.time("model"):
+                    landmarks = self._keypoint_model().process(frame.image)
+            with timer.time("retarget"):
+                out = self.pipeline(landmarks)
+        self.targets = out.targets
+        state = self.backend.read()
+        with timer.time("ik"):
+            self.controller.set_fingertip_targets(self.targets, state.q)
+        if not self.realtime:
+            with timer.time("control"):
+                state = self._run_lockstep(self._frame_interval())
+        task_status = self._task_status()
+        fingertips = self._fingertips()
+        self._update_status(frame, landmarks, out, task_status)
+        self.frame_index += 1
+        timer.tick_frame()
+        return FrameResult(frame, landmarks, self.targets.copy(), state, fingertips, task_status, self.status)
+
+    def _frame_interval(self) -> float:
+        fps = getattr(self.source, "fps", 30.0) or 30.0
+        return 1.0 / fps
+
+    def _run_lockstep(self, seconds: float) -> JointState:
+        n = max(1, round(seconds / self.backend.period))
+        state = self.backend.read()
+        for _ in range(n):
+            state = self.controller.step(self.backend)
+            for hook in self.state_hooks:
+                hook(state)
+        return state
+
+    def _task_status(self):
+        if self.task is None:
+            return None
+        with self.lock:
+            self.last_task_status = self.task.status(self.sim.data)
+        return self.last_task_status
+
+    def _fingertips(self) -> np.ndarray:
+        if self.config.backend == "mujoco":
+            with self.lock:
+                return self.sim.fingertips()
+        return self.controller.ik.fingertips(self.backend.read().q)
+
+    def _update_status(self, frame: Frame, landmarks: HandLandmarks | None, out, task_status) -> None:
+        s = self.status
+        s.frame = self.frame_index + 1
+        s.sim_time = float(self.backend.read().stamp)
+        s.presence = landmarks.presence if landmarks is not None else 0.0
+        s.tracking = out.status
+        s.held_frames = getattr(self.pipeline, "held_frames", s.held_frames)
+        tracking = getattr(self.keypoints, "tracking", None)
+        if tracking is not None and landmarks is not None and out.status == "tracking":
+            s.tracking = "tracking" if tracking else "detecting"
+        if task_status is not None:
+            s.success, s.dropped = task_status.success, task_status.dropped
+            s.reward = task_status.rewards["total"]
+            s.progress = f"angle {np.degrees(task_status.state.angle):6.1f} deg"
+        periods = self.control_periods()
+        if not self.realtime:  # lockstep: every period is exactly one backend period of simulated time
+            s.control_hz, s.control_p99_ms = 1.0 / self.backend.period, self.backend.period * 1e3
+        elif periods.size > 10:
+            recent = periods[-300:]
+            s.control_hz = 1.0 / float(np.mean(recent))
+            s.control_p99_ms = float(np.percentile(recent, 99)) * 1e3
+
+    def control_periods(self) -> np.ndarray:
+        """Measured control periods (s): wall-clock in real time, backend time in lockstep."""
+        if self._thread is not None:
+            return self._thread.periods()
+        return self._last_periods
+
+    # ---- the loop ----
+    def run(self, on_frame: FrameHook | None = None, should_stop: Callable[[], bool] | None = None) -> LoopStatus:
+        """Run until the source ends, ``duration`` passes, a hook returns True, or the task is done (if asked).
+
+        The source is not rewound: a second call continues where the first stopped (one episode after another).
+        """
+        hooks = [*self.frame_hooks, *([on_frame] if on_frame else [])]
+        if self.realtime and self._thread is None:
+            self._start_control_thread()  # runs until close(): between episodes the hand keeps holding
+        if self._frames is None:
+            self._frames = iter(self.source)
+        frames = self._frames
+        self.source_ended = False
+        try:
+            while True:
+                t0 = time.perf_counter()
+                try:
+                    frame = next(frames)
+                except StopIteration:
+                    self.source_ended = True
+                    break
+                self.timer.add("capture", time.perf_counter() - t0)
+                if self.config.duration is not None and frame.stamp > self.config.duration:
+                    self.source_ended = True
+                    break
+                result = self.process_frame(frame)
+                if self._thread is not None and self._thread.error is not None:
+                    raise self._thread.error
+                stop = False
+                for hook in hooks:
+                    stop = bool(hook(self, result)) or stop
+                done = result.task_status is not None and result.task_status.done
+                if stop or (self.config.stop_when_done and done) or (should_stop and should_stop()):
+                    break
+        finally:
+            if self._thread is not None and self._thread.error is not None:
+                self._stop_control_thread()
+        return self.status
+
+    def _start_control_thread(self) -> None:
+        def on_state(state: JointState) -> None:
+            for hook in self.state_hooks:
+                hook(state)
+
+        self._thread = ControlThread(lambda: self.controller.step(self.backend), self.backend, self.lock, on_state)
+        self._thread.start()
+
+    def _stop_control_thread(self) -> None:
+        thread, self._thread = self._thread, None
+        if thread is None:
+            return
+        thread.stop()
+        self._last_periods = thread.periods()
+        if thread.error is not None:
+            self.backend.stop()
+            raise thread.error
+
+    def close(self) -> None:
+        """Torques off (always), release the source. Idempotent."""
+        try:
+            self._stop_control_thread()
+        finally:
+            self.backend.stop()
+            self.source.close()
+
+    def __enter__(self) -> TeleopSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
