@@ -10,6 +10,7 @@ One process. Two ways to keep time:
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -263,6 +264,9 @@ class TeleopSession:
             self._frames = iter(self.source)
         frames = self._frames
         self.source_ended = False
+        pace = self.realtime and not self.config.is_live()  # play files at their own rate in real time
+        t_start = time.perf_counter()
+        first_stamp: float | None = None
         try:
             while True:
                 t0 = time.perf_counter()
@@ -272,6 +276,11 @@ class TeleopSession:
                     self.source_ended = True
                     break
                 self.timer.add("capture", time.perf_counter() - t0)
+                if pace:
+                    first_stamp = frame.stamp if first_stamp is None else first_stamp
+                    delay = t_start + (frame.stamp - first_stamp) - time.perf_counter()
+                    if delay > 0:
+                        time.sleep(delay)
                 if self.config.duration is not None and frame.stamp > self.config.duration:
                     self.source_ended = True
                     break
@@ -290,6 +299,11 @@ class TeleopSession:
         return self.status
 
     def _start_control_thread(self) -> None:
+        # Python hands the GIL to a waiting thread only every switch interval (5 ms by default): longer than a
+        # control period. A short interval lets the 300 Hz thread in on time while perception runs Python code.
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(2e-4)
+
         def on_state(state: JointState) -> None:
             for hook in self.state_hooks:
                 hook(state)
@@ -302,6 +316,7 @@ class TeleopSession:
         if thread is None:
             return
         thread.stop()
+        sys.setswitchinterval(self._switch_interval)
         self._last_periods = thread.periods()
         if thread.error is not None:
             self.backend.stop()
