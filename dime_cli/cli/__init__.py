@@ -38,15 +38,8 @@ def _root(
 
 
 def _register() -> None:
-    # Imported here so that `dime --help` stays fast and each command module stays independent.
-    from dime_cli.cli import bench, sim  # noqa: F401
-
-    for name in ("calibrate", "teleop", "record", "replay", "can", "learn"):
-        try:
-            __import__(f"dime_cli.cli.{name}")
-        except ModuleNotFoundError as exc:  # a command module not written yet, or an optional extra missing
-            if exc.name != f"dime_cli.cli.{name}":
-                raise
+    """Import the command modules; each registers its commands on ``app``."""
+    from dime_cli.cli import bench, calibrate, can, learn, record, replay, sim, teleop  # noqa: F401
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,7 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         app(args=argv, standalone_mode=False)
     except DimeError as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        from rich.markup import escape
+
+        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
         return exc.exit_code
     except KeyboardInterrupt:
         err_console.print("[yellow]interrupted[/]")
@@ -65,13 +60,12 @@ def main(argv: list[str] | None = None) -> int:
     except typer.Abort:
         err_console.print("[yellow]aborted[/]")
         return 1
-    except Exception as exc:  # click usage errors
-        import click
-
-        if isinstance(exc, click.ClickException):
-            exc.show()
-            return exc.exit_code
-        raise
+    except typer.TyperException as exc:  # usage errors: an unknown option, a bad value
+        show = getattr(exc, "show", None)
+        if show is None:
+            raise
+        show()
+        return int(getattr(exc, "exit_code", 2))
     return 0
 
 

@@ -21,10 +21,10 @@ def record(
                                              "(default: the task's 60 s limit)."),
     robot_image_hz: float = typer.Option(5.0, "--robot-image-hz", help="Rate of the rendered robot image (0: none)."),
     source: str = o.SOURCE, task: str = o.TASK, hand: str = o.HAND, backend: str = o.BACKEND,
-    can_interface: str = o.CAN_INTERFACE, can_channel: str = o.CAN_CHANNEL, dry_run: bool = o.DRY_RUN,
+    can_interface: str = o.CAN_INTERFACE, can_channel: str | None = o.CAN_CHANNEL, dry_run: bool = o.DRY_RUN,
     retargeter: str = o.RETARGETER, profile: Path | None = o.PROFILE, hand_model: Path | None = o.HAND_MODEL,
     headless: bool = o.HEADLESS, seed: int = o.SEED, duration: float | None = o.DURATION,
-    realtime: bool | None = o.REALTIME,
+    realtime: bool | None = o.REALTIME, rt_priority: int = o.RT_PRIORITY,
 ) -> None:
     """Record demonstrations: an episode ends on success, drop, timeout or the operator's key.
 
@@ -38,7 +38,7 @@ def record(
     if operator not in ("human", "scripted"):
         raise DimeError(f"--operator must be 'human' or 'scripted', got {operator!r}")
     config = o.teleop_config(source, task, hand, backend, can_interface, can_channel, dry_run, retargeter, profile,
-                             hand_model, headless, None, seed, duration, realtime)
+                             hand_model, headless, None, seed, duration, realtime, rt_priority)
     rec = RecordConfig(out=out, count=count, operator=operator, robot_image_hz=robot_image_hz,
                        max_seconds=max_seconds)
     policy = None

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -9,6 +11,18 @@ from collections.abc import Callable
 import numpy as np
 
 from dime_cli.control.backend import HandBackend, JointState
+
+
+def realtime_thread(priority: int) -> bool:
+    """Give the calling thread SCHED_FIFO ``priority``; False (thread unchanged) when 0 or not permitted."""
+    if priority <= 0 or not hasattr(os, "sched_setscheduler"):
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # 0: this thread, on Linux
+    except OSError as exc:
+        logging.getLogger("dime.control").warning("real-time priority %d not permitted (%s): running at normal priority", priority, exc)
+        return False
+    return True
 
 
 class PeriodicClock:
@@ -75,7 +89,8 @@ class ControlThread(threading.Thread):
     """
 
     def __init__(self, step: Callable[[], JointState], backend: HandBackend, lock: threading.Lock,
-                 on_state: Callable[[JointState], None] | None = None, max_samples: int = 100_000) -> None:
+                 on_state: Callable[[JointState], None] | None = None, max_samples: int = 100_000,
+                 rt_priority: int = 0) -> None:
         super().__init__(name="dime-control", daemon=True)
         self.step, self.backend, self.lock, self.on_state = step, backend, lock, on_state
         self.stop_event = threading.Event()
@@ -84,8 +99,11 @@ class ControlThread(threading.Thread):
         self.error: BaseException | None = None
         self.steps = 0
         self.state: JointState | None = None
+        self.rt_priority = rt_priority
+        self.realtime = False
 
     def run(self) -> None:
+        self.realtime = realtime_thread(self.rt_priority)
         try:
             while not self.stop_event.is_set():
                 with self.lock:

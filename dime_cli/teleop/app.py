@@ -41,7 +41,8 @@ class SideBySide:
                 add_spheres(scene, targets, 0.007, (1.0, 0.3, 0.2, 0.5))
 
             with session.lock:
-                robot = self.renderer.render(session.sim.data, decorate)
+                self.renderer.update(session.sim.data, decorate)
+            robot = self.renderer.draw()
             self.video.write(side_by_side(camera, robot))
 
     def close(self, ok: bool) -> Path | None:

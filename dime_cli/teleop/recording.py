@@ -8,6 +8,7 @@ samples the 5 Hz (state, action) transitions and applies the 2 cm filter itself.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from rich.live import Live
 from rich.table import Table
 
 from dime_cli.episodes.recorder import EpisodeMeta, EpisodeSummary, Recorder, encode_jpeg, episode_path
+from dime_cli.episodes.recovery import find_incomplete
 from dime_cli.episodes.writer import EpisodeWriter
 from dime_cli.errors import DimeError
 from dime_cli.render import Renderer, has_display
@@ -72,22 +74,27 @@ class EpisodeLogger:
     def on_frame(self, session: TeleopSession, result: FrameResult) -> bool:
         with session.timer.time("record"):
             rec = self.recorder
-            t = result.state.stamp - self.origin
+            # Targets at the control step where they took effect; measurements when they were measured, so a
+            # replay of the targets reproduces the run exactly.
+            t_in, t = result.target_stamp - self.origin, result.stamp - self.origin
             if result.frame.image is not None:
-                rec.log_camera(t, encode_jpeg(result.frame.image, self.config.camera_jpeg_quality))
-            rec.log_landmarks(t, result.landmarks)
-            rec.log_targets(t, result.targets)
+                rec.log_camera(t_in, encode_jpeg(result.frame.image, self.config.camera_jpeg_quality))
+            rec.log_landmarks(t_in, result.landmarks)
+            rec.log_targets(t_in, result.targets)
             rec.log_fingertips(t, result.fingertips)
             status = result.task_status
             if status is not None:
                 obj = status.state
-                rec.log_object(t, obj.position, obj.quat, obj.angle)
+                with session.lock:  # the learners' object point (the marked prong for spin)
+                    position = session.task.object_position(session.sim.data)
+                rec.log_object(t, position, obj.quat, obj.angle)
                 rec.log_status(t, {"reward": status.rewards["total"], "terms": status.rewards,
                                    "success": status.success, "dropped": status.dropped, "time": status.time})
             if self.renderer is not None and t >= self._next_image:
                 self._next_image = t + 1.0 / self.config.robot_image_hz
                 with session.lock:
-                    rgb = self.renderer.render(session.sim.data)
+                    self.renderer.update(session.sim.data)
+                rgb = self.renderer.draw()
                 rec.log_robot_image(t, encode_jpeg(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)))
         return False
 
@@ -96,9 +103,10 @@ def _meta(session: TeleopSession, config: RecordConfig, seed: int) -> EpisodeMet
     from dime_cli.retarget.calibration import default_profile_path
 
     tc = session.config
-    profile = Path(tc.profile) if tc.profile else default_profile_path()
+    profile = Path(tc.profile) if tc.profile else default_profile_path(session.desc.name)
+    options = dataclasses.asdict(session.task.config) if session.task is not None else {}
     return EpisodeMeta(
-        task=tc.task or "none", seed=seed, operator=config.operator, calibration=profile.stem,
+        task=tc.task or "none", task_options=options, seed=seed, operator=config.operator, calibration=profile.stem,
         calibration_file=profile if config.operator == "human" else None, backend=tc.backend, hand=session.desc.name,
         joint_names=session.desc.joint_names, camera_hz=getattr(session.source, "fps", 30.0) or 30.0,
         source=tc.source, retargeter=tc.retargeter if config.operator == "human" else "scripted",
@@ -106,12 +114,13 @@ def _meta(session: TeleopSession, config: RecordConfig, seed: int) -> EpisodeMet
     )
 
 
-def _outcome(session: TeleopSession, stopped_by_operator: bool) -> dict:
+def _outcome(session: TeleopSession, stopped_by_operator: bool, hit_max_seconds: bool = False) -> dict:
     status = session.last_task_status
+    ended = "operator" if stopped_by_operator else "max_seconds" if hit_max_seconds else "source_end"
     if status is None:
-        return {"status": "operator" if stopped_by_operator else "source_end", "success": False}
+        return {"status": ended, "success": False}
     kind = ("success" if status.success else "dropped" if status.dropped else "timeout" if status.timed_out
-            else "operator" if stopped_by_operator else "source_end")
+            else ended)
     return {"status": kind, "success": bool(status.success), "dropped": bool(status.dropped),
             "duration_s": round(status.time, 3), "reward": status.rewards["total"],
             "angle_deg": round(float(status.state.angle) * 57.29577951308232, 2)}
@@ -127,6 +136,9 @@ def record_episodes(teleop: TeleopConfig, config: RecordConfig, operator: Operat
         raise DimeError("dime record needs a task (--task flip, spin or rotate)")
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
+    for part in find_incomplete(out):
+        console.print(f"[yellow]warning:[/] {part} is an interrupted episode; recover it with "
+                      f"`dime replay --repair {part}`")
     teleop.stop_when_done = True
     summaries: list[EpisodeSummary] = []
     keys = keys or KeyReader(enabled=False if operator is not None or teleop.headless else None)
@@ -189,13 +201,17 @@ def _record_one(session: TeleopSession, config: RecordConfig, i: int, title: str
             if action[0] != START:
                 return None, QUIT
             action[0] = None
+            session.reset()  # the episode starts from the seeded reset, so that replay can reproduce it
         writer = EpisodeWriter(episode_path(config.out, session.config.task), _meta(session, config, seed))
         logger = EpisodeLogger(session, writer, config)
         logger.attach()
         start = session.backend.read().stamp
 
+        hit_max = [False]
+
         def too_long() -> bool:
-            return config.max_seconds is not None and session.backend.read().stamp - start > config.max_seconds
+            hit_max[0] = config.max_seconds is not None and session.backend.read().stamp - start > config.max_seconds
+            return hit_max[0]
 
         status.extra = {"episode": f"{i + 1}/{config.count}  seed {seed}: RECORDING", "keys": HINT}
         try:
@@ -208,7 +224,7 @@ def _record_one(session: TeleopSession, config: RecordConfig, i: int, title: str
         writer.discard()
         console.print(f"episode {i + 1}: discarded")
         return None, DISCARD
-    return writer.close(_outcome(session, action[0] is not None)), action[0]
+    return writer.close(_outcome(session, action[0] is not None, hit_max[0])), action[0]
 
 
 def summary_table(summaries: list[EpisodeSummary]) -> Table:

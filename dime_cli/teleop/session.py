@@ -10,6 +10,7 @@ One process. Two ways to keep time:
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import threading
 import time
@@ -47,8 +48,10 @@ class TeleopConfig:
     """Hand backend: mujoco (simulated) or can (the real Allegro hand, or its emulator with can_interface=virtual)."""
     can_interface: str = "pcan"
     """python-can interface for the CAN backend: pcan, socketcan or virtual (the emulator)."""
-    can_channel: str = "PCAN_USBBUS1"
-    """CAN channel, e.g. PCAN_USBBUS1 or can0."""
+    can_channel: str | None = None
+    """CAN channel, e.g. PCAN_USBBUS1 or can0; None: the interface's default."""
+    rt_priority: int = 0
+    """SCHED_FIFO priority (1-99) of the real-time control threads; 0: normal priority (needs root or rtprio)."""
     dry_run: bool = False
     """CAN backend: print the frames it would send instead of sending them."""
     retargeter: str = "planar"
@@ -83,12 +86,23 @@ class FrameResult:
     """What one camera frame produced, for hooks (the recorder) and tests."""
 
     frame: Frame
+    """The source's frame."""
     landmarks: HandLandmarks | None
+    """The hand the keypoint model saw (or the landmark file held); None: no hand."""
     targets: np.ndarray
+    """Fingertip targets (4 x 3, wrist frame) made from this frame."""
+    target_stamp: float
+    """Backend time at which the targets took effect (the control step right after the IK)."""
     state: JointState
+    """The latest joint state after this frame's control periods."""
+    stamp: float
+    """Backend time at which ``fingertips`` and ``task_status`` were measured."""
     fingertips: np.ndarray
+    """Measured fingertips (4 x 3, wrist frame)."""
     task_status: object | None
+    """The task's status (None without a task, or on the real hand)."""
     status: LoopStatus
+    """The loop's status panel data."""
 
 
 FrameHook = Callable[["TeleopSession", FrameResult], bool | None]
@@ -124,6 +138,7 @@ class TeleopSession:
         self.controller = HandController(self.desc, config.controller)
         self.realtime = config.realtime if config.realtime is not None else (config.is_live() or config.backend == "can")
         self.backend = self._make_backend()
+        self.backend_is_sim = config.backend == "mujoco"
         self.timer = StageTimer()
         self.status = LoopStatus(task=config.task or "", backend=config.backend)
         self.lock = threading.Lock()
@@ -143,9 +158,13 @@ class TeleopSession:
             return RealtimeBackend(self.sim) if self.realtime else self.sim
         if self.config.backend == "can":
             from dime_cli.can import open_can_backend
+            from dime_cli.can.backend import CanConfig
 
-            return open_can_backend(self.config.can_interface, self.config.can_channel, self.desc,
-                                    dry_run=self.config.dry_run)
+            backend = open_can_backend(self.config.can_interface, self.config.can_channel, self.desc,
+                                       dry_run=self.config.dry_run, config=CanConfig(rt_priority=self.config.rt_priority))
+            # The target watchdog: no new target for a while (a lost camera) -> hold where the hand is.
+            backend.on_target_timeout = lambda state: self.controller.set_joint_targets(state.q)
+            return backend
         raise DimeError(f"--backend must be 'mujoco' or 'can', got {self.config.backend!r}")
 
     def reset(self) -> None:
@@ -161,6 +180,7 @@ class TeleopSession:
         self.targets = self.controller.ik.fingertips(q0)
         self.pipeline.reset()
         self.frame_index = 0
+        self.episode_start = self.backend.read().stamp if hasattr(self, "backend") else 0.0
 
     def _keypoint_model(self):
         if self.keypoints is None:
@@ -179,23 +199,32 @@ class TeleopSession:
                 out = RetargetOutput(np.asarray(self.operator(self, frame), dtype=float), "scripted")
         else:
             if frame.image is not None and landmarks is None:
+                if self.frame_index == 0:
+                    h, w = frame.image.shape[:2]
+                    self.pipeline.set_aspect(w / h)  # normalized x and y have different pixel scales
                 with timer.time("model"):
                     landmarks = self._keypoint_model().process(frame.image)
             with timer.time("retarget"):
-                out = self.pipeline(landmarks)
+                out = self.pipeline(landmarks, stamp=frame.stamp)
         self.targets = out.targets
         state = self.backend.read()
+        target_stamp = state.stamp
         with timer.time("ik"):
             self.controller.set_fingertip_targets(self.targets, state.q)
+        feed = getattr(self.backend, "feed_target", None)
+        if feed is not None:
+            feed()
         if not self.realtime:
             with timer.time("control"):
                 state = self._run_lockstep(self._frame_interval())
+        stamp = self.backend.read().stamp
         task_status = self._task_status()
         fingertips = self._fingertips()
         self._update_status(frame, landmarks, out, task_status)
         self.frame_index += 1
         timer.tick_frame()
-        return FrameResult(frame, landmarks, self.targets.copy(), state, fingertips, task_status, self.status)
+        return FrameResult(frame, landmarks, self.targets.copy(), target_stamp, state, stamp, fingertips,
+                           task_status, self.status)
 
     def _frame_interval(self) -> float:
         fps = getattr(self.source, "fps", 30.0) or 30.0
@@ -211,17 +240,20 @@ class TeleopSession:
         return state
 
     def _task_status(self):
-        if self.task is None:
+        if self.task is None or self.backend_is_sim is False:
+            # On the real hand the scene mirrors the measured joints; the object is not observed (no tracker).
             return None
         with self.lock:
             self.last_task_status = self.task.status(self.sim.data)
         return self.last_task_status
 
     def _fingertips(self) -> np.ndarray:
-        if self.config.backend == "mujoco":
+        if not self.backend_is_sim:
+            # Mirror the real hand into the scene (for the viewer and the video), kinematically.
             with self.lock:
-                return self.sim.fingertips()
-        return self.controller.ik.fingertips(self.backend.read().q)
+                self.sim.set_joint_positions(self.backend.read().q)
+        with self.lock:
+            return self.sim.fingertips()
 
     def _update_status(self, frame: Frame, landmarks: HandLandmarks | None, out, task_status) -> None:
         s = self.status
@@ -238,6 +270,12 @@ class TeleopSession:
             s.reward = task_status.rewards["total"]
             s.progress = f"angle {np.degrees(task_status.state.angle):6.1f} deg"
         periods = self.control_periods()
+        bus_status = getattr(self.backend, "status", None)
+        if callable(bus_status):
+            b = bus_status()
+            s.extra["bus"] = (f"{b['interface']}:{b['channel']} {b['state']}  feedback {b['feedback_hz']:.0f} Hz  "
+                              f"malformed {b['malformed']}  bus errors {b['bus_errors']}  clamped {b['clamped']}"
+                              + (f"  STOPPED: {b['stop_reason']}" if b["stop_reason"] else ""))
         if not self.realtime:  # lockstep: every period is exactly one backend period of simulated time
             s.control_hz, s.control_p99_ms = 1.0 / self.backend.period, self.backend.period * 1e3
         elif periods.size > 10:
@@ -308,7 +346,10 @@ class TeleopSession:
             for hook in self.state_hooks:
                 hook(state)
 
-        self._thread = ControlThread(lambda: self.controller.step(self.backend), self.backend, self.lock, on_state)
+        # Only a simulated hand shares state (MjData) with the renderer; a real hand's loop needs no lock.
+        lock = self.lock if self.backend_is_sim else contextlib.nullcontext()
+        self._thread = ControlThread(lambda: self.controller.step(self.backend), self.backend, lock, on_state,
+                                     rt_priority=self.config.rt_priority)
         self._thread.start()
 
     def _stop_control_thread(self) -> None:

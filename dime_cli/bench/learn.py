@@ -1,0 +1,93 @@
+"""``dime bench learn``: INN query latency against brute-force numpy, VINN encoder training and embedding speed.
+
+The synthetic states imitate demonstrations: many smooth random walks in 15-d (a demonstration is a trajectory),
+standardized as INN standardizes them. The baseline is the plain numpy scan a first implementation would write
+(``np.linalg.norm(X - q, axis=1)`` then ``argpartition``), timed in the same run on the same queries.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from dime_cli.bench.report import BenchReport
+from dime_cli.learn.knn_index import BruteForceIndex, KDTreeIndex, build_index
+
+K = 5
+"""Neighbours per query."""
+
+
+def _trajectories(n: int, seed: int = 0, length: int = 500) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    starts = rng.normal(size=(n // length + 1, 15))
+    walk = np.cumsum(rng.normal(scale=0.02, size=(n, 15)), axis=0)
+    pts = walk + np.repeat(starts, length, axis=0)[:n] - np.repeat(walk[::length], length, axis=0)[:n]
+    return (pts - pts.mean(0)) / pts.std(0)
+
+
+def _per_query(fn, queries: np.ndarray) -> float:
+    t = time.perf_counter()
+    for q in queries:
+        fn(q)
+    return (time.perf_counter() - t) / len(queries) * 1e3
+
+
+def _naive(points: np.ndarray, k: int):
+    def query(q: np.ndarray) -> np.ndarray:
+        d = np.linalg.norm(points - q, axis=1)
+        return np.argpartition(d, k)[:k]
+    return query
+
+
+def run(quick: bool = False) -> BenchReport:
+    """Measure INN query latency (10^4 and 10^6 synthetic frames) and BYOL training / embedding throughput."""
+    report = BenchReport("learn", "Learning: INN neighbour search, VINN encoder")
+    rng = np.random.default_rng(1)
+    sizes = [(10_000, 0.1), (100_000 if quick else 1_000_000, 1.0)]
+    for n, goal in sizes:
+        pts = _trajectories(n)
+        queries = pts[rng.integers(0, n, 100 if quick else 400)] + rng.normal(scale=0.05, size=(100 if quick else
+                                                                                               400, 15))
+        t0 = time.perf_counter()
+        index = build_index(pts, "auto")
+        build_s = time.perf_counter() - t0
+        ours = _per_query(lambda q, ix=index: ix.query(q, K), queries)
+        base = _per_query(_naive(pts, K), queries[:50])  # the scan is slow: 50 queries time it well
+        kind = "exact KD-tree" if isinstance(index, KDTreeIndex) else "exact brute force (norm expansion)"
+        report.add(f"INN query, {n:.0e} frames, k={K} ({kind})", ours, "ms", "numpy norm + argpartition",
+                   ours / base, f"< {goal} ms", ours < goal)
+        report.notes.append(f"{n:.0e} frames: index built in {build_s:.2f} s; baseline {base:.3g} ms per query")
+        if n == 10_000:
+            tree = _per_query(lambda q, ix=KDTreeIndex(pts): ix.query(q, K), queries)
+            brute = _per_query(lambda q, ix=BruteForceIndex(pts): ix.query(q, K), queries)
+            report.notes.append(f"at 1e4 frames: KD-tree {tree:.3g} ms, brute force {brute:.3g} ms per query "
+                                "(the auto threshold picks between them)")
+    _byol(report, quick)
+    return report
+
+
+def _byol(report: BenchReport, quick: bool) -> None:
+    try:
+        from dime_cli.learn.byol import BYOLConfig, embed, train_byol
+    except Exception as exc:  # the learn extra is missing
+        report.notes.append(f"VINN figures skipped: {exc}")
+        return
+    rng = np.random.default_rng(0)
+    n = 64 if quick else 512
+    images = rng.integers(0, 255, size=(n, 96, 96, 3), dtype=np.uint8)
+    config = BYOLConfig(epochs=1 if quick else 2)
+    t0 = time.perf_counter()
+    encoder, _ = train_byol(images, config)
+    per_epoch = (time.perf_counter() - t0) / config.epochs
+    report.add(f"BYOL training epoch ({n} images of 96x96 -> {config.image_size}px, batch {config.batch_size})",
+               per_epoch, "s")
+    t0 = time.perf_counter()
+    embed(encoder, images, config.image_size)
+    rate = n / (time.perf_counter() - t0)
+    report.add("VINN embedding throughput (batched)", rate, "images/s")
+    t0 = time.perf_counter()
+    for im in images[:32]:
+        embed(encoder, im[None], config.image_size)
+    report.add("VINN embedding of one image (the policy's per-step cost)", (time.perf_counter() - t0) / 32 * 1e3,
+               "ms")

@@ -1,0 +1,175 @@
+"""``dime train``, ``dime eval`` and ``dime benchmark``: learning from episodes (the ``learn`` extra)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+import dime_cli.render  # noqa: F401  (selects a headless GL back end before mujoco loads)
+from dime_cli.cli import app
+from dime_cli.errors import DimeError
+
+console = Console()
+
+
+def _progress() -> Progress:
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=console, transient=False)
+
+
+def _options(pairs: list[str]) -> dict[str, object]:
+    out: dict[str, object] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise DimeError(f"--option: expected KEY=VALUE, got '{pair}'")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
+def _split(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+@app.command()
+def train(
+    method: str = typer.Argument(..., help="Learner: inn, vinn, bc (MLP on the state) or vbc (CNN on images)."),
+    data: Path = typer.Option(..., "--data", help="Folder of .mcap episodes (or an .npz export) of one task."),
+    out: Path = typer.Option(..., "--out", "-o", help="Policy file to write (.npz)."),
+    task: str | None = typer.Option(None, "--task", help="Refuse episodes of any other task."),
+    demos: int | None = typer.Option(None, "--demos", min=1, help="Use only the first N demonstrations."),
+    preset: str = typer.Option("paper", "--preset", help="bc/vbc: paper, norm, norm+noise or norm+noise+chunk."),
+    epochs: int | None = typer.Option(None, "--epochs", min=1, help="bc/vbc/vinn: training epochs."),
+    option: list[str] = typer.Option([], "--option", help="Any config field of the learner, KEY=VALUE (repeatable); "
+                                     "VINN's BYOL fields as byol_KEY=VALUE."),
+) -> None:
+    """Train a policy on recorded episodes and save it to one file."""
+    from dime_cli.learn.dataset import load_demonstrations
+    from dime_cli.learn.train import METHODS, train_policy
+
+    if method not in METHODS:
+        raise DimeError(f"unknown method '{method}' (methods: {', '.join(METHODS)})")
+    demo = load_demonstrations(data, task, images=method in ("vinn", "vbc"))
+    if demos is not None:
+        demo = demo.first(demos)
+    opts = _options(option)
+    if method in ("bc", "vbc"):
+        opts["preset"] = preset
+    if epochs is not None:
+        opts["byol_epochs" if method == "vinn" else "epochs"] = epochs
+    total = 1
+    if method in ("bc", "vbc", "vinn"):
+        total = int(opts.get("byol_epochs" if method == "vinn" else "epochs", 0) or 0) or _default_epochs(method, opts)
+    with _progress() as bar:
+        job = bar.add_task(f"train {method} on {demo.n_episodes} demos ({len(demo.states)} transitions)", total=total,
+                           info="")
+        policy = train_policy(method, demo, opts,
+                              progress=lambda e, loss: bar.update(job, completed=e + 1, info=f"loss {loss:.4g}"))
+        bar.update(job, completed=total)
+    policy.save(out)
+    console.print(f"wrote the {method} policy for task '{demo.task}' to {out}")
+
+
+def _default_epochs(method: str, opts: dict[str, object]) -> int:
+    if method == "vinn":
+        from dime_cli.learn.byol import BYOLConfig
+
+        return BYOLConfig().epochs
+    from dime_cli.learn.bc import PRESETS, BCConfig
+
+    preset = PRESETS.get(str(opts.get("preset", "paper")), {})
+    return int(preset.get("epochs", 30 if method == "vbc" else BCConfig().epochs))  # type: ignore[call-overload]
+
+
+@app.command("eval")
+def eval_(
+    policy: str = typer.Option(..., "--policy", help="Policy file from 'dime train', or 'scripted' for the task's "
+                               "scripted operator."),
+    task: str = typer.Option("rotate", "--task", help="Task to run: flip, spin or rotate."),
+    trials: int = typer.Option(50, "--trials", min=1, help="Seeded episodes (seeds seed, seed+1, ...)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the first trial."),
+    target_angle: float | None = typer.Option(None, "--target-angle", help="rotate/spin: success angle (degrees)."),
+    action_hz: float | None = typer.Option(None, "--action-hz", help="Rate at which the policy acts (default 5 Hz as "
+                                           "recorded; 30 Hz for the scripted operator)."),
+    video: Path | None = typer.Option(None, "--video", help="Write the first trial(s) to this mp4."),
+    video_trials: int = typer.Option(1, "--video-trials", min=1, help="How many trials --video records."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON instead of a table."),
+) -> None:
+    """Evaluate a policy in MuJoCo: success rate with a 95% Wilson interval and mean time to success."""
+    from dime_cli.learn.evaluate import evaluate
+    from dime_cli.learn.policy import load_policy
+    from dime_cli.learn.scripted import ScriptedPolicy
+
+    hz = action_hz or (30.0 if policy == "scripted" else 5.0)
+    pol = ScriptedPolicy(task, hz) if policy == "scripted" else load_policy(Path(policy))
+    options = {} if target_angle is None else {"target_angle_deg": target_angle}
+    if as_json:
+        result = evaluate(pol, task, trials, seed, options, hz, video)
+        typer.echo(json.dumps(result.to_dict(), indent=2))
+        return
+    with _progress() as bar:
+        job = bar.add_task(f"eval {pol.kind} on {task}", total=trials, info="")
+        wins = [0]
+
+        def tick(i: int, r) -> None:
+            wins[0] += r.outcome == "success"
+            bar.update(job, completed=i + 1, info=f"{wins[0]}/{i + 1} succeeded")
+
+        result = evaluate(pol, task, trials, seed, options, hz, video, video_trials, tick)
+    lo, hi = result.interval
+    table = Table(title=f"{pol.kind} policy on {task}")
+    for col in ("trials", "successes", "success rate", "95% Wilson", "mean time to success"):
+        table.add_column(col)
+    mt = result.mean_time_to_success
+    table.add_row(str(len(result.trials)), str(result.successes), f"{100 * result.success_rate:.1f}%",
+                  f"{100 * lo:.1f}-{100 * hi:.1f}%", "-" if mt is None else f"{mt:.1f} s")
+    console.print(table)
+    if video is not None:
+        console.print(f"wrote {video}")
+
+
+@app.command()
+def benchmark(
+    tasks: str = typer.Option("flip,spin,rotate90,rotate180", "--tasks", help="Columns: flip, spin, rotate90, "
+                              "rotate180 (comma-separated)."),
+    methods: str = typer.Option("inn,bc,bc-fixed,vinn,vbc", "--methods", help="Rows: inn, bc (the paper's model), "
+                                "bc-fixed (normalised, noise, chunks), vinn, vbc (comma-separated)."),
+    demos: int = typer.Option(10, "--demos", min=1, help="Demonstrations per task (5, 10, 20, 30...)."),
+    trials: int = typer.Option(10, "--trials", min=1, help="Evaluation episodes per cell."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the first evaluation episode."),
+    data: Path | None = typer.Option(None, "--data", help="Folder with one subfolder of episodes per task "
+                                     "(default: the bundled scripted demonstrations)."),
+    out: Path = typer.Option(Path("benchmark"), "--out", "-o", help="Folder for table.md, table.csv, table.png."),
+    option: list[str] = typer.Option([], "--option", help="METHOD.KEY=VALUE: a learner option for one row "
+                                     "(repeatable), e.g. bc.epochs=20."),
+) -> None:
+    """The paper's Table I in simulation: every method on every task, as Markdown, CSV and a PNG chart."""
+    from dime_cli.learn.benchmark import run_benchmark
+
+    overrides: dict[str, dict[str, object]] = {}
+    for key, value in _options(option).items():
+        m, sep, k = key.partition(".")
+        if not sep:
+            raise DimeError(f"--option: expected METHOD.KEY=VALUE, got '{key}'")
+        overrides.setdefault(m, {})[k] = value
+    cols, rows = _split(tasks), _split(methods)
+    with _progress() as bar:
+        job = bar.add_task("benchmark", total=len(cols) * len(rows), info="")
+        done = [0]
+
+        def tick(m: str, c: str, r) -> None:
+            done[0] += 1
+            bar.update(job, completed=done[0], info=f"{m} on {c}: {100 * r.success_rate:.0f}%")
+
+        result = run_benchmark(rows, cols, demos, trials, seed, data, overrides, tick)
+    console.print(result.to_markdown(), markup=False, highlight=False)
+    for p in result.write(out):
+        console.print(f"wrote {p}")

@@ -1,0 +1,115 @@
+"""Demonstrations as arrays for the learners: the filtered (state, action) transitions of a set of episodes.
+
+Read from a folder of MCAP episodes (through ``dime_cli.episodes``) or from an ``.npz`` export. States are the
+paper's 15-d vector, actions the 12-d fingertip targets, both in the wrist frame (m); images are the robot images
+recorded with each transition, when the episodes have them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dime_cli.errors import DimeError
+from dime_cli.learn.policy import ACTION_DIM, STATE_DIM
+
+
+@dataclass
+class Demonstrations:
+    """Transitions of several episodes, concatenated in episode order."""
+
+    task: str
+    """The task every episode was recorded for."""
+    states: np.ndarray
+    """(N, 15) fingertips then object position (m)."""
+    actions: np.ndarray
+    """(N, 12) fingertip targets (m)."""
+    episode: np.ndarray
+    """(N,) int: which episode (0-based, in file order) each transition belongs to."""
+    images: np.ndarray | None = None
+    """(N, H, W, 3) uint8 RGB robot images, or None."""
+
+    def __post_init__(self) -> None:
+        n = len(self.states)
+        if self.states.shape != (n, STATE_DIM) or self.actions.shape != (n, ACTION_DIM) or self.episode.shape != (n,):
+            raise DimeError(
+                f"demonstrations of '{self.task}': expected states (N, 15), actions (N, 12), episode (N,); got "
+                f"{self.states.shape}, {self.actions.shape}, {self.episode.shape}"
+            )
+        if self.images is not None and len(self.images) != n:
+            raise DimeError(f"demonstrations of '{self.task}': {len(self.images)} images for {n} transitions")
+
+    @property
+    def n_episodes(self) -> int:
+        """Number of episodes."""
+        return int(self.episode.max()) + 1 if len(self.episode) else 0
+
+    def first(self, n_episodes: int) -> Demonstrations:
+        """The first ``n_episodes`` episodes (for learning curves over the number of demonstrations)."""
+        if n_episodes > self.n_episodes:
+            raise DimeError(f"asked for {n_episodes} demonstrations of '{self.task}', only {self.n_episodes} exist")
+        keep = self.episode < n_episodes
+        images = None if self.images is None else self.images[keep]
+        return Demonstrations(self.task, self.states[keep], self.actions[keep], self.episode[keep], images)
+
+    def shifted(self, steps: int) -> Demonstrations:
+        """Each state paired with the action recorded ``steps`` transitions later (the episode's last one at its end).
+
+        The recorded action is the target being tracked *at* the sample time; at 5 Hz the next sample's target is
+        where the controller should head during the coming 0.2 s. A policy trained on the unshifted pairs from a
+        lag-free operator repeats the current target and never leaves the start state.
+        """
+        if steps < 0:
+            raise DimeError(f"action shift must be >= 0 transitions, got {steps}")
+        if steps == 0:
+            return self
+        actions = self.actions.copy()
+        for sl in self.episode_slices():
+            idx = np.arange(sl.start, sl.stop)
+            actions[idx] = self.actions[np.minimum(idx + steps, sl.stop - 1)]
+        return Demonstrations(self.task, self.states, actions, self.episode, self.images)
+
+    def episode_slices(self) -> list[slice]:
+        """One slice per episode into the arrays."""
+        bounds = np.flatnonzero(np.diff(self.episode)) + 1
+        edges = [0, *bounds.tolist(), len(self.episode)]
+        return [slice(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+
+    def save_npz(self, path: Path) -> None:
+        """Write the arrays (and the task name) to one compressed .npz."""
+        extra = {} if self.images is None else {"images": self.images}
+        np.savez_compressed(path, task=np.array(self.task), states=self.states, actions=self.actions,
+                            episode=self.episode, **extra)
+
+
+def from_arrays(task: str, states: list[np.ndarray], actions: list[np.ndarray],
+                images: list[np.ndarray | None] | None = None) -> Demonstrations:
+    """Concatenate per-episode arrays into one :class:`Demonstrations`."""
+    episode = np.concatenate([np.full(len(s), i, dtype=np.int64) for i, s in enumerate(states)])
+    imgs = None
+    if images is not None and all(im is not None and len(im) for im in images):
+        imgs = np.concatenate(images)  # type: ignore[arg-type]
+    return Demonstrations(task, np.concatenate(states).astype(np.float64), np.concatenate(actions).astype(np.float64),
+                          episode, imgs)
+
+
+def load_demonstrations(path: Path, task: str | None = None, images: bool = True) -> Demonstrations:
+    """Demonstrations from a folder of ``.mcap`` episodes, one ``.mcap`` file, or an ``.npz`` export."""
+    path = Path(path)
+    if path.suffix == ".npz" and path.is_file():
+        with np.load(path, allow_pickle=False) as z:
+            demo = Demonstrations(str(z["task"]), z["states"], z["actions"], z["episode"],
+                                  z["images"] if images and "images" in z.files else None)
+    elif path.is_dir() or path.suffix == ".mcap":
+        from dime_cli.learn.episodes_io import read_episode_folder
+
+        demo = read_episode_folder(path, images=images)
+    else:
+        raise DimeError(f"{path}: expected a folder of .mcap episodes, an .mcap file or an .npz export")
+    if task is not None and demo.task != task:
+        raise DimeError(f"{path}: the episodes are of task '{demo.task}', not '{task}'")
+    if len(demo.states) == 0:
+        raise DimeError(f"{path}: no transitions in these episodes")
+    return demo

@@ -1,0 +1,135 @@
+"""The policy interface every learner implements, its observation, and the one policy file format.
+
+A policy file is an ``.npz`` archive (no pickle): a ``meta`` entry holding JSON (the policy kind, the task it was
+trained for, its config) and named numpy arrays (training data, or a torch ``state_dict`` converted to numpy).
+:func:`load_policy` reads the kind and hands the file to that learner's class, so ``dime eval`` takes any policy.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import zipfile
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from dime_cli.errors import ConfigError, DimeError
+
+STATE_DIM = 15
+"""The paper's state: 4 fingertips (index, middle, ring, thumb; x, y, z) then the object position, wrist frame (m)."""
+ACTION_DIM = 12
+"""The paper's action: 4 fingertip targets (index, middle, ring, thumb; x, y, z), wrist frame (m)."""
+FORMAT_VERSION = 1
+
+KINDS: dict[str, str] = {
+    "inn": "dime_cli.learn.inn:INNPolicy",
+    "vinn": "dime_cli.learn.vinn:VINNPolicy",
+    "bc": "dime_cli.learn.bc:BCPolicy",
+    "vbc": "dime_cli.learn.bc:VisualBCPolicy",
+    "scripted": "dime_cli.learn.scripted:ScriptedPolicy",
+}
+"""Policy kind -> ``module:Class``, imported only when a file of that kind is loaded."""
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a policy sees at one step."""
+
+    state: np.ndarray
+    """(15,) float: the 4 measured fingertip positions then the object position, wrist frame, metres."""
+    task: str
+    """Name of the task being run (``rotate``, ``flip``, ``spin``); a policy refuses another task's observations."""
+    image: np.ndarray | None = None
+    """(H, W, 3) uint8 RGB robot image, for the visual learners; None when not rendered."""
+
+    @property
+    def fingertips(self) -> np.ndarray:
+        """The 4 fingertip positions as (4, 3)."""
+        return np.asarray(self.state[:12]).reshape(4, 3)
+
+    @property
+    def object_position(self) -> np.ndarray:
+        """The object position (3,)."""
+        return np.asarray(self.state[12:15])
+
+
+class Policy(ABC):
+    """Maps observations to fingertip targets; trained for one task."""
+
+    kind: ClassVar[str]
+    task: str
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Forget per-episode memory (action chunks, last action); called at every episode start."""
+
+    @abstractmethod
+    def act(self, observation: Observation) -> np.ndarray:
+        """The 4 fingertip targets (4, 3), wrist frame, metres."""
+
+    @abstractmethod
+    def save(self, path: Path) -> None:
+        """Write the policy to one ``.npz`` file."""
+
+    @classmethod
+    @abstractmethod
+    def load(cls, path: Path) -> Policy:
+        """Read a policy written by :meth:`save`."""
+
+    def check(self, observation: Observation, *, needs_image: bool = False) -> np.ndarray:
+        """Validate an observation against this policy (task, shape, finite values); returns the state."""
+        if observation.task != self.task:
+            raise DimeError(
+                f"this {self.kind} policy was trained for task '{self.task}' and refuses observations of "
+                f"task '{observation.task}'"
+            )
+        state = np.asarray(observation.state, dtype=np.float64)
+        if state.shape != (STATE_DIM,) or not np.all(np.isfinite(state)):
+            raise DimeError(f"observation.state: expected {STATE_DIM} finite numbers, got shape {state.shape}")
+        if needs_image and observation.image is None:
+            raise DimeError(f"this {self.kind} policy needs observation.image (a robot image); none was given")
+        return state
+
+
+def save_npz(path: Path, kind: str, task: str, config: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+    """Write a policy file: JSON metadata plus named arrays, atomically (a crash never leaves half a file)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"format": FORMAT_VERSION, "kind": kind, "task": task, "config": config}
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
+    tmp.replace(path)
+
+
+def read_npz(path: Path, kind: str | None = None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Read a policy file's metadata and arrays; a missing, foreign or wrong-kind file is a one-line error."""
+    path = Path(path)
+    if not path.is_file():
+        raise DimeError(f"{path}: no such policy file")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            meta = json.loads(str(npz["meta"]))
+            arrays = {k: npz[k] for k in npz.files if k != "meta"}
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError):
+        raise ConfigError(f"{path}: not a dime policy file (expected an .npz written by 'dime train')") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT_VERSION or "kind" not in meta:
+        found = meta.get("format") if isinstance(meta, dict) else "?"
+        raise ConfigError(f"{path}: unsupported policy file format {found} (this dime reads {FORMAT_VERSION})")
+    if kind is not None and meta["kind"] != kind:
+        raise ConfigError(f"{path}: is a '{meta['kind']}' policy, expected '{kind}'")
+    return meta, arrays
+
+
+def load_policy(path: Path) -> Policy:
+    """Load any policy file written by ``dime train`` (the kind is read from the file)."""
+    meta, _ = read_npz(path)
+    target = KINDS.get(meta["kind"])
+    if target is None:
+        raise ConfigError(f"{path}: unknown policy kind '{meta['kind']}' (known: {', '.join(KINDS)})")
+    module, name = target.split(":")
+    return getattr(importlib.import_module(module), name).load(Path(path))

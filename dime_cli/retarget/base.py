@@ -1,0 +1,38 @@
+"""The retargeter interface: one detected human hand in, four robot fingertip targets out."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from dime_cli.perception.types import HandLandmarks
+from dime_cli.retarget.handframe import HandFrameConfig
+
+FINGER_NAMES = ("index", "middle", "ring", "thumb")
+"""Robot fingers in target order (rows of a (4, 3) target array)."""
+
+
+class Retargeter(ABC):
+    """Maps human hand landmarks to fingertip targets (4 x 3, metres, in the robot's wrist frame).
+
+    A call raises :class:`~dime_cli.retarget.handframe.RejectedLandmarks` for landmarks it cannot use; the
+    :class:`~dime_cli.retarget.pipeline.RetargetPipeline` then holds the last target.
+    """
+
+    name: str = "retargeter"
+    """Short name used on the command line (``--retargeter NAME``)."""
+    frame: HandFrameConfig
+    """How this retargeter reads landmarks (the pipeline sets the image aspect ratio on it)."""
+
+    @abstractmethod
+    def __call__(self, landmarks: HandLandmarks) -> np.ndarray:
+        """Fingertip targets (4, 3) in the wrist frame (m), rows index, middle, ring, thumb."""
+
+    @property
+    @abstractmethod
+    def neutral(self) -> np.ndarray:
+        """Targets (4, 3) to hold before any hand has been seen (the middle of the mapped workspace)."""
+
+    def reset(self) -> None:  # noqa: B027 - stateless retargeters need not override it
+        """Forget any state kept between frames (e.g. the held thumb position)."""

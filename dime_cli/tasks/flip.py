@@ -1,0 +1,121 @@
+"""Flip: a rectangular block lying across the slightly curled fingers, to be turned over onto the palm centre.
+
+The paper's rule: success when the block has flipped and lands within 2 cm of the palm's centre within a minute.
+Here "flipped" means the block's up axis (its body z, up at the reset) now points at least ``flip_angle_deg``
+away from the palm normal; "lands within 2 cm" means its centre is within ``success_radius`` of the palm-centre
+site, measured in the palm plane, while it rests (speed below ``rest_speed``) on the hand.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from dime_cli.errors import ConfigError
+from dime_cli.hand.description import HandDescription
+from dime_cli.tasks.base import ObjectState, Task, TaskConfig, free_joint_qpos, lower_onto_hand, yaw_quat
+
+
+@dataclass
+class FlipConfig(TaskConfig):
+    """Settings of the flip task (plus the shared :class:`TaskConfig` fields)."""
+
+    block_size: tuple[float, float, float] = (0.05, 0.09, 0.01)
+    """Full extents of the block (m) along wrist x, y, z at the reset: it lies across the three fingers. Thin
+    enough that fingers curled past vertical tip it over their knuckles (a thicker block stands up and stays)."""
+    block_mass: float = 0.04
+    """Mass of the block (kg)."""
+    friction: float = 0.8
+    """Sliding friction coefficient of the block."""
+    start_x: float = 0.06
+    """Reset: nominal x of the block's centre (m), over the proximal and medial finger links."""
+    flip_angle_deg: float = 135.0
+    """Turned over: the block's up axis points at least this far (degrees) from the palm normal."""
+    success_radius: float = 0.02
+    """Landed: the block's centre is within this in-plane distance (m) of the palm centre (the paper: 2 cm)."""
+    rest_speed: float = 0.05
+    """Resting: the block's centre moves slower than this (m/s)."""
+    position_noise: float = 0.005
+    """Reset: the block's centre is uniform within +-this (m) of (start_x, 0) in x and y."""
+    yaw_noise_deg: float = 5.0
+    """Reset: the block's yaw is uniform within +-this (degrees)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if len(self.block_size) != 3 or min(self.block_size) <= 0:
+            raise ConfigError(f"task option 'block_size' must be 3 positive lengths (m), got {self.block_size}")
+        if not 90.0 < self.flip_angle_deg <= 180.0:
+            raise ConfigError(f"task option 'flip_angle_deg' must be in (90, 180], got {self.flip_angle_deg}")
+        if self.success_radius <= 0 or self.block_mass <= 0:
+            raise ConfigError("task options 'success_radius' (m) and 'block_mass' (kg) must be > 0")
+
+
+class FlipTask(Task):
+    """A block on the fingers, to be flipped over onto the palm centre."""
+
+    name = "flip"
+    config_type = FlipConfig
+    object_body = "block"
+    config: FlipConfig
+
+    @property
+    def success_rule(self) -> str:
+        c = self.config
+        return (f"the block's up axis has turned >= {c.flip_angle_deg:g} degrees from the palm normal and its centre "
+                f"rests (< {c.rest_speed:g} m/s) within {c.success_radius * 100:g} cm of the palm centre "
+                f"(in the palm plane), within {c.time_limit:g} s")
+
+    def default_posture(self, desc: HandDescription) -> np.ndarray:
+        # Fingers flat up to the distal joints, which curl up: a flat tray with a lip in front.
+        q = np.asarray(desc.home, dtype=float).copy()
+        start = 0
+        for finger in desc.fingers[:-1]:  # the thumb keeps its home pose, out of the way
+            n = min(len(finger.joints), 4)
+            q[start:start + n] = [0.0, 0.0, 0.0, 0.5][:n]
+            start += len(finger.joints)
+        return q
+
+    def add_objects(self, spec: mujoco.MjSpec, desc: HandDescription) -> None:
+        c = self.config
+        half = [s / 2 for s in c.block_size]
+        body = spec.worldbody.add_body(name="block", pos=[c.start_x, 0.0, 0.05])
+        body.add_freejoint(name="block_free")
+        body.add_geom(name="block", type=mujoco.mjtGeom.mjGEOM_BOX, size=half, mass=c.block_mass,
+                      friction=[c.friction, 0.005, 1e-4], condim=4, rgba=[0.3, 0.6, 0.9, 1])
+        # The up face is marked, so a flipped block is visible in renders.
+        body.add_geom(name="block_top", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half[0] * 0.8, half[1] * 0.9, 5e-4],
+                      pos=[0, 0, half[2]], contype=0, conaffinity=0, density=0, rgba=[0.95, 0.95, 0.95, 1])
+
+    def randomize(self, data: mujoco.MjData, rng: np.random.Generator) -> None:
+        c = self.config
+        x, y = rng.uniform(-c.position_noise, c.position_noise, size=2)
+        yaw = math.radians(rng.uniform(-c.yaw_noise_deg, c.yaw_noise_deg))
+        qpos = free_joint_qpos(self.model, "block_free")
+        data.qpos[qpos] = [c.start_x + x, y, 0.05, *yaw_quat(yaw)]
+        lower_onto_hand(self.model, data, self.body_id, qpos)
+
+    def progress(self, data: mujoco.MjData) -> float:
+        m = data.xmat[self.body_id]  # row-major: the body z axis is the third column
+        return math.atan2(math.hypot(m[2], m[5]), m[8])  # better conditioned than acos near 0 and pi
+
+    def target_angle(self) -> float:
+        return math.pi
+
+    def target_position(self, data: mujoco.MjData) -> np.ndarray:
+        return self.palm_centre(data) + [0.0, 0.0, self.config.block_size[2] / 2]
+
+    def in_plane_distance(self, state: ObjectState) -> float:
+        """Distance (m) from the block's centre to the palm centre, in the palm plane."""
+        return float(np.linalg.norm(state.position[:2] - np.asarray(self.config.palm_centre[:2])))
+
+    def is_success(self, state: ObjectState) -> bool:
+        c = self.config
+        flipped = state.angle >= math.radians(c.flip_angle_deg)
+        resting = float(np.linalg.norm(state.velocity)) < c.rest_speed
+        return flipped and resting and self.in_plane_distance(state) <= c.success_radius
+
+    def is_dropped(self, state: ObjectState) -> bool:
+        return self._dropped_off_hand(state)

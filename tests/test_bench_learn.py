@@ -1,0 +1,14 @@
+"""dime bench learn --quick: every figure measured, ratios against the same-run baseline."""
+
+from __future__ import annotations
+
+from dime_cli.bench.learn import run
+
+
+def test_quick_bench() -> None:
+    report = run(quick=True)
+    names = [f.name for f in report.figures]
+    assert any("1e+04 frames" in n for n in names) and any("1e+05 frames" in n for n in names)
+    inn = [f for f in report.figures if f.name.startswith("INN query")]
+    assert all(f.value > 0 and f.ratio is not None and f.ratio > 0 for f in inn)
+    assert report.area == "learn" and report.to_markdown().startswith("### Learning")

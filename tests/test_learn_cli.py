@@ -1,0 +1,80 @@
+"""Smoke tests of dime train / eval / benchmark with tiny budgets, and the core without the learn extra."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from dime_cli.cli import main
+from dime_cli.learn.benchmark import DATA_DIR
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_train_and_eval(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    inn = tmp_path / "inn.npz"
+    assert main(["train", "inn", "--data", str(DATA_DIR / "flip"), "--out", str(inn), "--demos", "3"]) == 0
+    assert main(["eval", "--policy", str(inn), "--task", "flip", "--trials", "1"]) == 0
+    assert "inn policy on flip" in capsys.readouterr().out
+    assert main(["eval", "--policy", str(inn), "--task", "spin", "--trials", "1"]) == 2  # refused: one-line error
+    assert "refuses observations of task 'spin'" in capsys.readouterr().err
+
+
+def test_eval_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["eval", "--policy", "scripted", "--task", "flip", "--trials", "1", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["policy"] == "scripted" and data["trials"] == 1 and len(data["wilson95"]) == 2
+
+
+@pytest.mark.parametrize("method,extra", [("bc", ["--epochs", "1", "--preset", "norm+noise+chunk"]),
+                                          ("vbc", ["--epochs", "1", "--option", "image_size=32"]),
+                                          ("vinn", ["--epochs", "1", "--option", "byol_image_size=32",
+                                                    "--option", "byol_width=8"])])
+def test_train_torch_learners(tmp_path: Path, method: str, extra: list[str]) -> None:
+    pytest.importorskip("torch", reason="the learn extra (torch) is not installed")
+    out = tmp_path / f"{method}.npz"
+    assert main(["train", method, "--data", str(DATA_DIR / "flip"), "--out", str(out), "--demos", "2", *extra]) == 0
+    assert out.stat().st_size > 0
+
+
+def test_benchmark_writes_table_csv_png(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib", reason="the learn extra (matplotlib) is not installed")
+    assert main(["benchmark", "--tasks", "flip", "--methods", "inn", "--demos", "2", "--trials", "1",
+                 "--out", str(tmp_path)]) == 0
+    md = (tmp_path / "table.md").read_text()
+    assert "| INN (state) |" in md and "Flip" in md
+    assert (tmp_path / "table.csv").read_text().startswith("method,column,task")
+    assert (tmp_path / "table.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", "knn", "--data", str(DATA_DIR / "flip"), "--out", str(tmp_path / "x.npz")]) == 2
+    assert "unknown method 'knn'" in capsys.readouterr().err
+    assert main(["eval", "--policy", str(tmp_path / "none.npz"), "--task", "flip"]) == 2
+    assert "no such policy file" in capsys.readouterr().err
+
+
+def test_core_works_without_the_learn_extra(tmp_path: Path) -> None:
+    # torch, gymnasium and matplotlib made unimportable: INN still works, torch learners give the one-line hint.
+    code = f"""
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('torch', 'gymnasium', 'matplotlib'):
+            raise ImportError(name)
+sys.meta_path.insert(0, Block())
+import numpy as np
+from dime_cli.learn.inn import INNPolicy
+from dime_cli.learn.policy import Observation
+p = INNPolicy('rotate', np.zeros((2, 15)), np.ones((2, 12)))
+assert p.act(Observation(np.zeros(15), 'rotate')).shape == (4, 3)
+from dime_cli.cli import main
+sys.exit(main(['train', 'bc', '--data', {str(DATA_DIR / 'flip')!r}, '--out', {str(tmp_path / 'bc.npz')!r}]))
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert "torch is not installed; install the learn extra: pip install 'dime-cli[learn]'" in r.stderr

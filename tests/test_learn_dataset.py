@@ -1,0 +1,47 @@
+"""Demonstrations: slicing by episode, the action shift, npz round trips, bad shapes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dime_cli.errors import DimeError
+from dime_cli.learn.dataset import Demonstrations, load_demonstrations
+from tests.learn_synthetic import demonstrations
+
+
+def test_first_and_slices() -> None:
+    demo = demonstrations(episodes=3, length=10)
+    assert demo.n_episodes == 3 and [s.stop - s.start for s in demo.episode_slices()] == [10, 10, 10]
+    two = demo.first(2)
+    assert two.n_episodes == 2 and len(two.states) == 20
+    with pytest.raises(DimeError, match="asked for 4 demonstrations of 'rotate', only 3 exist"):
+        demo.first(4)
+
+
+def test_shift_pairs_each_state_with_the_next_action_within_its_episode() -> None:
+    demo = demonstrations(episodes=2, length=5)
+    sh = demo.shifted(1)
+    np.testing.assert_array_equal(sh.actions[0], demo.actions[1])
+    np.testing.assert_array_equal(sh.actions[4], demo.actions[4])   # an episode's end keeps its last action
+    np.testing.assert_array_equal(sh.actions[5], demo.actions[6])   # never crosses into the next episode
+    assert demo.shifted(0) is demo
+
+
+def test_npz_round_trip(tmp_path: Path) -> None:
+    demo = demonstrations(images=True, episodes=2, length=6)
+    demo.save_npz(tmp_path / "d.npz")
+    back = load_demonstrations(tmp_path / "d.npz", "rotate")
+    np.testing.assert_array_equal(back.states, demo.states)
+    np.testing.assert_array_equal(back.images, demo.images)
+    with pytest.raises(DimeError, match="the episodes are of task 'rotate', not 'flip'"):
+        load_demonstrations(tmp_path / "d.npz", "flip")
+    with pytest.raises(DimeError, match="expected a folder of .mcap episodes"):
+        load_demonstrations(tmp_path / "nothing.txt")
+
+
+def test_bad_shapes() -> None:
+    with pytest.raises(DimeError, match="expected states"):
+        Demonstrations("rotate", np.zeros((3, 14)), np.zeros((3, 12)), np.zeros(3, dtype=int))

@@ -1,0 +1,31 @@
+"""Evaluation: Wilson intervals, seeded trials, a policy of another task refused before anything runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from dime_cli.errors import DimeError
+from dime_cli.learn.benchmark import DATA_DIR
+from dime_cli.learn.dataset import load_demonstrations
+from dime_cli.learn.evaluate import evaluate, wilson_interval
+from dime_cli.learn.train import train_policy
+
+
+def test_wilson_interval() -> None:
+    lo, hi = wilson_interval(8, 10)
+    assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == pytest.approx(1.0)
+
+
+def test_inn_on_bundled_flip_and_task_refusal(tmp_path: Path) -> None:
+    demo = load_demonstrations(DATA_DIR / "flip", "flip", images=False)
+    policy = train_policy("inn", demo)
+    result = evaluate(policy, "flip", trials=2, seed=0, options={"time_limit": 4.0}, video=tmp_path / "flip.mp4")
+    assert len(result.trials) == 2 and [t.seed for t in result.trials] == [0, 1]
+    assert (tmp_path / "flip.mp4").stat().st_size > 1000
+    d = result.to_dict()
+    assert d["trials"] == 2 and 0 <= d["wilson95"][0] <= d["success_rate"] <= d["wilson95"][1]
+    with pytest.raises(DimeError, match="trained for task 'flip' and refuses observations of task 'spin'"):
+        evaluate(policy, "spin", trials=1)

@@ -1,0 +1,395 @@
+"""The task scenes: registry, seeded resets, success and drop predicates on crafted states, reward shape."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from dime_cli.errors import ConfigError, DimeError
+from dime_cli.tasks import TASKS, FlipTask, RotateTask, SpinTask, make_task, task_names
+from dime_cli.tasks.base import free_joint_qpos, yaw_quat
+from dime_cli.tasks.sim import TaskSim
+
+
+def _built(name: str, hand, **options):
+    task = make_task(name, **options)
+    model = task.build(hand)
+    return task, model, mujoco.MjData(model)
+
+
+def _set_pose(task, model, data, position, quat) -> None:
+    joint = {"cube": "cube_free", "block": "block_free"}[task.object_body]
+    data.qpos[free_joint_qpos(model, joint)] = [*position, *quat]
+    data.qvel[:] = 0.0
+    mujoco.mj_forward(model, data)
+
+
+def _flipped_quat(yaw: float = 0.0) -> np.ndarray:
+    """Upside down (half a turn about wrist x), then a yaw."""
+    flip, out = np.array([0.0, 1.0, 0.0, 0.0]), np.zeros(4)
+    mujoco.mju_mulQuat(out, yaw_quat(yaw), flip)
+    return out
+
+
+# ---- registry and options ----
+
+def test_registry_names_every_task() -> None:
+    assert task_names() == ["flip", "spin", "rotate"]
+    assert TASKS == {"flip": FlipTask, "spin": SpinTask, "rotate": RotateTask}
+
+
+def test_make_task_rejects_unknown_names_and_options_with_one_line() -> None:
+    with pytest.raises(ConfigError, match=r"^unknown task 'juggle' \(tasks: flip, spin, rotate\)$"):
+        make_task("juggle")
+    with pytest.raises(ConfigError, match=r"^task 'rotate' has no option 'angle' \(options: time_limit, "):
+        make_task("rotate", angle=180)
+    with pytest.raises(ConfigError, match=r"^task option 'direction' must be -1, 0 or 1, got 2$"):
+        make_task("spin", direction=2)
+    with pytest.raises(ConfigError, match=r"^task option 'time_limit' must be > 0 s, got -1.0$"):
+        make_task("flip", time_limit=-1)
+    with pytest.raises(ConfigError, match=r"^task option 'target_angle_deg' must be finite, got nan$"):
+        make_task("rotate", target_angle_deg=float("nan"))
+    with pytest.raises(ConfigError, match="task 'rotate': option 'cube_size' must be a number, got 'big'"):
+        make_task("rotate", cube_size="big")
+
+
+def test_a_task_must_be_built_before_use(hand) -> None:
+    task = make_task("rotate")
+    model = make_task("rotate").build(hand)
+    with pytest.raises(DimeError, match=r"^task 'rotate' is not built yet: call build\(desc\) first$"):
+        task.reset(mujoco.MjData(model), seed=0)
+
+
+def test_a_posture_of_the_wrong_length_is_rejected(hand) -> None:
+    task, model, data = _built("rotate", hand, posture=(0.1, 0.2))
+    with pytest.raises(ConfigError, match=r"^task option 'posture' must be 16 joint angles, got 2$"):
+        task.reset(data, seed=0)
+
+
+# ---- every registered task ----
+
+@pytest.mark.parametrize("name", task_names())
+def test_every_task_builds_resets_and_steps_without_nan(name: str, hand) -> None:
+    sim = TaskSim(make_task(name), hand)
+    task, data = sim.task, sim.data
+    state = sim.reset(seed=3).state
+    assert np.isclose(np.linalg.norm(state.quat), 1.0)
+    assert np.allclose(state.position, data.xpos[task.body_id]) and state.angle == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_allclose(data.qpos[task.hand.qpos], task.posture())
+    assert data.ncon == 0, "the reset must not start the object inside the hand"
+    for _ in range(15):  # 50 ms of the controller holding the posture
+        status = sim.step()
+    assert np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()
+    assert set(status.rewards) == {"position", "orientation", "success", "dropped", "total"}
+    assert all(math.isfinite(v) for v in status.rewards.values())
+    assert status.rewards["total"] == pytest.approx(sum(v for k, v in status.rewards.items() if k != "total"))
+    assert task.object_position(data).shape == (3,)
+    assert status.time == pytest.approx(15 / 300) and not status.timed_out
+
+
+@pytest.mark.parametrize("name", task_names())
+def test_same_seed_repeats_exactly_and_other_seeds_differ(name: str, hand) -> None:
+    task, model, data = _built(name, hand)
+    task.reset(data, seed=11)
+    first = data.qpos.copy()
+    mujoco.mj_step(model, data)  # disturb, then reset again
+    task.reset(data, seed=11)
+    assert np.array_equal(data.qpos, first)
+    # A second task instance, built separately, repeats it too.
+    other, _, data2 = _built(name, hand)
+    other.reset(data2, seed=11)
+    assert np.array_equal(data2.qpos, first)
+    task.reset(data, seed=12)
+    assert not np.array_equal(data.qpos, first)
+
+
+def test_rotate_reset_stays_within_its_bounds(hand) -> None:
+    task, model, data = _built("rotate", hand)
+    c = task.config
+    seen = []
+    for seed in range(25):
+        state = task.reset(data, seed)
+        offset = state.position[:2] - np.array(c.palm_centre[:2])
+        assert np.all(np.abs(offset) <= c.position_noise + 1e-12)
+        yaw = 2 * math.atan2(state.quat[3], state.quat[0])
+        assert abs(math.degrees(yaw)) <= c.yaw_noise_deg + 1e-9
+        assert state.position[2] - c.cube_size / 2 == pytest.approx(c.palm_centre[2], abs=1e-3)
+        seen.append(offset)
+    assert np.ptp(np.array(seen), axis=0).min() > c.position_noise  # the bounds are actually explored
+
+
+def test_flip_reset_stays_within_its_bounds(hand) -> None:
+    task, model, data = _built("flip", hand)
+    c = task.config
+    for seed in range(25):
+        state = task.reset(data, seed)
+        assert abs(state.position[0] - c.start_x) <= c.position_noise + 1e-12
+        assert abs(state.position[1]) <= c.position_noise + 1e-12
+        assert math.degrees(abs(2 * math.atan2(state.quat[3], state.quat[0]))) <= c.yaw_noise_deg + 1e-9
+        assert state.angle < 1e-9  # upright
+
+
+def test_spin_reset_stays_within_its_bounds(hand) -> None:
+    task, model, data = _built("spin", hand)
+    angles = []
+    for seed in range(25):
+        task.reset(data, seed)
+        angles.append(math.degrees(task.knob_angle(data)))
+    assert max(abs(a) for a in angles) <= task.config.angle_noise_deg
+    assert np.ptp(angles) > task.config.angle_noise_deg  # both sides are used
+
+
+# ---- rotate: the cube at 89 and 91 degrees ----
+
+@pytest.fixture(scope="module")
+def rotate_scene(hand):
+    return _built("rotate", hand)
+
+
+def _turn_cube(task, model, data, degrees: float, steps: int = 1) -> object:
+    """Turn the cube in ``steps`` increments to ``degrees`` from its reset yaw; returns the last status."""
+    start = data.qpos[free_joint_qpos(model, "cube_free")].copy()
+    yaw0 = 2 * math.atan2(start[6], start[3])
+    status = None
+    for k in range(1, steps + 1):
+        _set_pose(task, model, data, start[:3], yaw_quat(yaw0 + math.radians(degrees) * k / steps))
+        status = task.status(data)
+    return status
+
+
+@pytest.mark.parametrize(("degrees", "solved"), [(89.0, False), (91.0, True), (-89.0, False), (-91.0, True)])
+def test_rotate_succeeds_past_90_degrees_either_way(rotate_scene, degrees: float, solved: bool) -> None:
+    task, model, data = rotate_scene
+    task.reset(data, seed=5)
+    status = _turn_cube(task, model, data, degrees)
+    assert math.degrees(status.state.angle) == pytest.approx(abs(degrees), abs=1e-6)
+    assert status.success is solved and not status.dropped
+
+
+def test_rotate_direction_option_counts_one_way_only(hand) -> None:
+    task, model, data = _built("rotate", hand, direction=-1)
+    task.reset(data, seed=1)
+    assert not _turn_cube(task, model, data, 91.0).success
+    task.reset(data, seed=1)
+    assert _turn_cube(task, model, data, -91.0).success
+
+
+def test_rotate_180_accumulates_past_the_wrap(hand) -> None:
+    task, model, data = _built("rotate", hand, target_angle_deg=180.0)
+    task.reset(data, seed=2)
+    status = _turn_cube(task, model, data, 179.0, steps=18)
+    assert not status.success and math.degrees(status.state.angle) == pytest.approx(179.0)
+    task.reset(data, seed=2)
+    status = _turn_cube(task, model, data, 181.0, steps=18)  # yaw itself wrapped to -179: still 181 turned
+    assert status.success and math.degrees(status.state.angle) == pytest.approx(181.0)
+    task.reset(data, seed=2)
+    assert math.degrees(_turn_cube(task, model, data, 400.0, steps=40).state.angle) == pytest.approx(400.0)
+
+
+def test_rotate_and_back_does_not_count(rotate_scene) -> None:
+    task, model, data = rotate_scene
+    task.reset(data, seed=4)
+    _turn_cube(task, model, data, 60.0, steps=6)
+    status = _turn_cube(task, model, data, -60.0, steps=6)
+    assert status.state.angle == pytest.approx(0.0, abs=1e-9) and not status.success
+
+
+def test_reset_trackers_restarts_the_clock_and_the_count(rotate_scene) -> None:
+    task, model, data = rotate_scene
+    task.reset(data, seed=4)
+    _turn_cube(task, model, data, 45.0)
+    data.time = 2.0
+    task.reset_trackers(data)  # e.g. after letting the cube settle
+    start = data.qpos[free_joint_qpos(model, "cube_free")].copy()
+    assert task.status(data).time == 0.0 and task.status(data).state.angle == pytest.approx(0.0, abs=1e-12)
+    yaw = 2 * math.atan2(start[6], start[3])
+    _set_pose(task, model, data, start[:3], yaw_quat(yaw + math.radians(50)))
+    data.time = 2.5
+    status = task.status(data)
+    assert math.degrees(status.state.angle) == pytest.approx(50.0) and status.time == pytest.approx(0.5)
+
+
+def test_rotate_success_after_the_time_limit_does_not_count(hand) -> None:
+    task, model, data = _built("rotate", hand, time_limit=1.0)
+    task.reset(data, seed=0)
+    data.time = 1.001
+    status = _turn_cube(task, model, data, 95.0)
+    assert status.timed_out and status.done and not status.success
+
+
+@pytest.mark.parametrize(("height", "dropped"), [(-0.029, False), (-0.031, True)])
+def test_rotate_drop_height(rotate_scene, height: float, dropped: bool) -> None:
+    task, model, data = rotate_scene
+    task.reset(data, seed=0)
+    _set_pose(task, model, data, [0.0, 0.0, height], [1, 0, 0, 0])
+    status = task.status(data)
+    assert status.dropped is dropped and status.done is dropped
+
+
+@pytest.mark.parametrize(("distance", "dropped"), [(0.149, False), (0.151, True)])
+def test_rotate_drop_radius(rotate_scene, distance: float, dropped: bool) -> None:
+    task, model, data = rotate_scene
+    task.reset(data, seed=0)
+    centre = np.array(task.config.palm_centre)
+    _set_pose(task, model, data, centre + [0.0, distance, 0.0], [1, 0, 0, 0])
+    assert task.status(data).dropped is dropped
+
+
+def test_a_dropped_cube_never_counts_as_solved(rotate_scene) -> None:
+    task, model, data = rotate_scene
+    task.reset(data, seed=0)
+    _set_pose(task, model, data, [0.0, 0.0, -0.05], yaw_quat(math.radians(100)))
+    status = task.status(data)
+    assert status.state.angle > math.radians(90) and status.dropped and not status.success
+    assert status.rewards["dropped"] == -task.config.drop_penalty
+
+
+# ---- flip: 1.9 and 2.1 cm from the palm centre ----
+
+@pytest.fixture(scope="module")
+def flip_scene(hand):
+    return _built("flip", hand)
+
+
+def _place_block(task, model, data, distance: float, quat: np.ndarray, direction=(1.0, 0.0)) -> object:
+    c = task.config
+    offset = distance * np.asarray(direction) / np.linalg.norm(direction)
+    position = [c.palm_centre[0] + offset[0], c.palm_centre[1] + offset[1], c.palm_centre[2] + c.block_size[2] / 2]
+    _set_pose(task, model, data, position, quat)
+    return task.status(data)
+
+
+@pytest.mark.parametrize(("distance", "solved"), [(0.019, True), (0.021, False)])
+@pytest.mark.parametrize("direction", [(1.0, 0.0), (-0.6, 0.8)])
+def test_flip_succeeds_within_2cm_of_the_palm_centre(flip_scene, distance, solved, direction) -> None:
+    task, model, data = flip_scene
+    task.reset(data, seed=0)
+    status = _place_block(task, model, data, distance, _flipped_quat(0.3), direction)
+    assert task.in_plane_distance(status.state) == pytest.approx(distance)
+    assert math.degrees(status.state.angle) == pytest.approx(180.0)
+    assert status.success is solved and not status.dropped
+
+
+def test_flip_needs_the_block_turned_over(flip_scene) -> None:
+    task, model, data = flip_scene
+    task.reset(data, seed=0)
+    assert not _place_block(task, model, data, 0.0, np.array([1.0, 0, 0, 0])).success  # upright
+    on_edge = np.array([math.cos(math.radians(65)), math.sin(math.radians(65)), 0, 0])  # tilted 130 degrees
+    status = _place_block(task, model, data, 0.0, on_edge)
+    assert math.degrees(status.state.angle) == pytest.approx(130.0) and not status.success
+    tilted = np.array([math.cos(math.radians(70)), math.sin(math.radians(70)), 0, 0])  # 140 degrees
+    assert _place_block(task, model, data, 0.0, tilted).success
+
+
+def test_flip_needs_the_block_at_rest(flip_scene) -> None:
+    task, model, data = flip_scene
+    task.reset(data, seed=0)
+    assert _place_block(task, model, data, 0.01, _flipped_quat()).success
+    dof = model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "block_free")]
+    data.qvel[dof] = 0.2  # sliding at 0.2 m/s
+    mujoco.mj_forward(model, data)
+    status = task.status(data)
+    assert np.linalg.norm(status.state.velocity) == pytest.approx(0.2) and not status.success
+
+
+def test_flip_drop_rule(flip_scene) -> None:
+    task, model, data = flip_scene
+    task.reset(data, seed=0)
+    _set_pose(task, model, data, [0.05, 0.0, -0.031], _flipped_quat())
+    assert task.status(data).dropped
+    _set_pose(task, model, data, [0.05, 0.0, -0.029], _flipped_quat())
+    assert not task.status(data).dropped
+
+
+# ---- spin: the knob at 119 and 121 degrees ----
+
+@pytest.fixture(scope="module")
+def spin_scene(hand):
+    return _built("spin", hand)
+
+
+def _turn_knob(task, model, data, degrees: float) -> object:
+    data.qpos[task.hinge_qpos] += math.radians(degrees)
+    mujoco.mj_forward(model, data)
+    return task.status(data)
+
+
+@pytest.mark.parametrize(("degrees", "solved"), [(119.0, False), (121.0, True), (-119.0, False), (-121.0, True)])
+def test_spin_succeeds_at_120_degrees(spin_scene, degrees: float, solved: bool) -> None:
+    task, model, data = spin_scene
+    task.reset(data, seed=7)
+    status = _turn_knob(task, model, data, degrees)
+    assert math.degrees(status.state.angle) == pytest.approx(abs(degrees))
+    assert status.success is solved and not status.dropped
+
+
+def test_spin_accumulates_whole_turns_and_honours_direction(hand) -> None:
+    task, model, data = _built("spin", hand, direction=1)
+    task.reset(data, seed=0)
+    assert not _turn_knob(task, model, data, -121.0).success
+    task.reset(data, seed=0)
+    status = _turn_knob(task, model, data, 400.0)
+    assert math.degrees(status.state.angle) == pytest.approx(400.0) and status.success
+
+
+def test_spin_state_carries_the_knob_angle(spin_scene) -> None:
+    task, model, data = spin_scene
+    task.reset(data, seed=0)
+    hub, marker0 = data.xpos[task.body_id].copy(), task.object_position(data)
+    _turn_knob(task, model, data, 90.0)
+    marker1 = task.object_position(data)
+    np.testing.assert_allclose(task.object_state(data).position, hub)  # the hub does not move
+    arm0, arm1 = (marker0 - hub)[:2], (marker1 - hub)[:2]
+    turned = math.degrees(math.atan2(arm0[0] * arm1[1] - arm0[1] * arm1[0], arm0 @ arm1))
+    assert turned == pytest.approx(90.0) and np.linalg.norm(arm0) == pytest.approx(task.config.prong_length)
+
+
+# ---- rewards: linear in the distance to the target pose ----
+
+def test_rotate_reward_grows_linearly_towards_the_target(rotate_scene) -> None:
+    task, model, data = rotate_scene
+    task.reset(data, seed=0)
+    r0 = task.status(data).rewards["orientation"]
+    r30 = _turn_cube(task, model, data, 30.0).rewards["orientation"]
+    task.reset(data, seed=0)
+    r60 = _turn_cube(task, model, data, 60.0, steps=2).rewards["orientation"]
+    assert r0 == pytest.approx(-task.config.orientation_scale * math.pi / 2)
+    assert r0 < r30 < r60 < 0
+    assert r60 - r30 == pytest.approx(task.config.orientation_scale * math.radians(30))
+    c = task.config
+    near = _set_and_reward(task, model, data, np.array(c.palm_centre) + [0.01, 0, c.cube_size / 2])
+    far = _set_and_reward(task, model, data, np.array(c.palm_centre) + [0.03, 0, c.cube_size / 2])
+    assert near["position"] == pytest.approx(-c.position_scale * 0.01)
+    assert far["position"] == pytest.approx(-c.position_scale * 0.03) and far["total"] < near["total"]
+
+
+def _set_and_reward(task, model, data, position) -> dict[str, float]:
+    task.reset(data, seed=0)
+    _set_pose(task, model, data, position, [1, 0, 0, 0])
+    return task.status(data).rewards
+
+
+def test_flip_reward_grows_towards_flipped_at_the_palm_centre(flip_scene) -> None:
+    task, model, data = flip_scene
+    task.reset(data, seed=0)
+    far_upright = _place_block(task, model, data, 0.04, np.array([1.0, 0, 0, 0])).rewards
+    near_upright = _place_block(task, model, data, 0.01, np.array([1.0, 0, 0, 0])).rewards
+    half = np.array([math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0])  # on its side, 90 degrees
+    near_half = _place_block(task, model, data, 0.01, half).rewards
+    solved = _place_block(task, model, data, 0.0, _flipped_quat()).rewards
+    assert far_upright["total"] < near_upright["total"] < near_half["total"] < solved["total"]
+    assert near_upright["position"] - far_upright["position"] == pytest.approx(task.config.position_scale * 0.03)
+    assert near_half["orientation"] - near_upright["orientation"] == pytest.approx(math.pi / 2)
+    assert solved["success"] == task.config.success_bonus and solved["orientation"] == 0.0
+
+
+def test_spin_reward_grows_with_the_turn(spin_scene) -> None:
+    task, model, data = spin_scene
+    task.reset(data, seed=0)
+    rewards = [_turn_knob(task, model, data, 30.0).rewards["total"] for _ in range(3)]
+    assert rewards[0] < rewards[1] < rewards[2]
+    assert rewards[1] - rewards[0] == pytest.approx(math.radians(30))
+    assert _turn_knob(task, model, data, 40.0).rewards["success"] == task.config.success_bonus
