@@ -19,9 +19,11 @@ HINT = "[space] start  [s] save  [d] discard  [q] quit"
 class KeyReader:
     """Collects actions from a terminal in cbreak mode (when stdin is a TTY) and from :meth:`push`."""
 
-    def __init__(self, enabled: bool | None = None) -> None:
+    def __init__(self, enabled: bool | None = None, interactive: bool | None = None) -> None:
         self.actions: queue.Queue[str] = queue.Queue()
         self.enabled = sys.stdin.isatty() if enabled is None else enabled
+        self.interactive = self.enabled if interactive is None else interactive
+        """Whether an operator is there to press keys (episodes then wait for the start key)."""
         self._stop = threading.Event()
         self._saved = None
         self._thread: threading.Thread | None = None

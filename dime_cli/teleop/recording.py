@@ -148,7 +148,7 @@ def record_episodes(teleop: TeleopConfig, config: RecordConfig, operator: Operat
             from dime_cli.teleop.app import Viewer
 
             viewer = Viewer(session, key_callback=keys.viewer_callback)
-        interactive = keys.enabled or viewer is not None
+        interactive = keys.interactive or viewer is not None
         try:
             for i in range(config.count):
                 title = f"dime record {i + 1}/{config.count}"
