@@ -49,7 +49,7 @@ def _mutate(pattern: str, replacement: str) -> str:
 @pytest.mark.parametrize(
     ("pattern", "replacement", "message"),
     [
-        (r"^torque = \[[^\]]*\]", "torque = [0.3, 0.3]", "field 'limits.torque' must be a list of 16 numbers"),
+        (r"^torque = \[[^\]]*\]", "torque = [0.3, 0.3]", "field 'limits.torque' must be a list of 16 finite numbers"),
         (r'^side = "right"$', 'side = "up"', "field 'side' must be 'right' or 'left', got 'up'"),
         (r"^kd = \[0\.06", "kd = [-0.06", "field 'gains.kd' must be all >= 0"),
         (r'^tip_body = "ff_tip"$', "tip_body = 3", "field 'fingers[0].tip_body' must be a str, got int"),

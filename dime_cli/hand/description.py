@@ -10,11 +10,11 @@ import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from dime_cli.errors import ConfigError
+from dime_cli.fields import Fields
 
 BUNDLED_HANDS = ("allegro_right", "allegro_left")
 
@@ -106,10 +106,10 @@ def parse_hand(text: str, source: str = "<string>") -> HandDescription:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML ({exc})") from None
-    v = _Validator(raw, source)
+    v = Fields(raw, source)
     fingers = []
     for i, f in enumerate(v.get("fingers", list)):
-        fv = _Validator(f, source, prefix=f"fingers[{i}].")
+        fv = Fields(f, source, prefix=f"fingers[{i}].")
         joints = tuple(fv.get("joints", list))
         if not joints or not all(isinstance(j, str) for j in joints):
             raise ConfigError(f"{source}: field 'fingers[{i}].joints' must be a non-empty list of joint names")
@@ -152,55 +152,3 @@ def parse_hand(text: str, source: str = "<string>") -> HandDescription:
         joint_damping=float(v.number("model.joint_damping", minimum=0.0, default=0.0)),
         source=source,
     )
-
-
-class _Validator:
-    """Reads dotted fields from a parsed TOML table and raises one-line errors naming them."""
-
-    def __init__(self, raw: Any, source: str, prefix: str = "") -> None:
-        if not isinstance(raw, dict):
-            raise ConfigError(f"{source}: field '{prefix.rstrip('.') or '<root>'}' must be a table")
-        self.raw, self.source, self.prefix = raw, source, prefix
-
-    def _lookup(self, key: str, default: Any = ...) -> Any:
-        node: Any = self.raw
-        for part in key.split("."):
-            if not isinstance(node, dict) or part not in node:
-                if default is not ...:
-                    return default
-                raise ConfigError(f"{self.source}: missing field '{self.prefix}{key}'")
-            node = node[part]
-        return node
-
-    def get(self, key: str, kind: type) -> Any:
-        value = self._lookup(key)
-        if not isinstance(value, kind):
-            raise ConfigError(
-                f"{self.source}: field '{self.prefix}{key}' must be a {kind.__name__}, got {type(value).__name__}"
-            )
-        return value
-
-    def number(self, key: str, minimum: float | None = None, default: Any = ...) -> float:
-        value = self._lookup(key, default)
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{self.source}: field '{self.prefix}{key}' must be a number, got {value!r}")
-        if minimum is not None and value < minimum:
-            raise ConfigError(f"{self.source}: field '{self.prefix}{key}' must be >= {minimum}, got {value}")
-        return float(value)
-
-    def vector(self, key: str, n: int, positive: bool = False, nonnegative: bool = False) -> np.ndarray:
-        value = self._lookup(key)
-        ok = isinstance(value, list) and all(
-            isinstance(x, int | float) and not isinstance(x, bool) for x in value
-        )
-        if not ok or len(value) != n:
-            raise ConfigError(f"{self.source}: field '{self.prefix}{key}' must be a list of {n} numbers")
-        arr = np.asarray(value, dtype=float)
-        if not np.all(np.isfinite(arr)):
-            raise ConfigError(f"{self.source}: field '{self.prefix}{key}' must be finite")
-        if positive and np.any(arr <= 0):
-            raise ConfigError(f"{self.source}: field '{self.prefix}{key}' must be all > 0")
-        if nonnegative and np.any(arr < 0):
-            raise ConfigError(f"{self.source}: field '{self.prefix}{key}' must be all >= 0")
-        arr.setflags(write=False)
-        return arr

@@ -18,6 +18,7 @@ import numpy as np
 
 import dime_cli
 from dime_cli.errors import ConfigError
+from dime_cli.fields import Fields
 
 SCHEMA = "dime-calibration/1"
 FINGERS = ("index", "middle", "ring")
@@ -227,7 +228,7 @@ def user_profile_path(operator: str, out: str | Path | None = None) -> Path:
 
 def profile_from_dict(raw: Any, source: str = "<dict>") -> CalibrationProfile:
     """Validate a parsed JSON document and build the profile."""
-    v = _Fields(raw, source)
+    v = Fields(raw, source, what="a JSON object")
     schema = v.get("schema", str)
     if schema != SCHEMA:
         raise ConfigError(f"{source}: field 'schema' must be '{SCHEMA}', got {schema!r}")
@@ -320,53 +321,3 @@ def quad_problem(quad: np.ndarray, min_area: float) -> str:
     if area < min_area:
         return f"must enclose an area of at least {min_area:g}, got {area:.3g}"
     return ""
-
-
-class _Fields:
-    """Reads dotted fields of a parsed JSON document and raises one-line errors naming them."""
-
-    def __init__(self, raw: Any, source: str) -> None:
-        if not isinstance(raw, dict):
-            raise ConfigError(f"{source}: the profile must be a JSON object")
-        self.raw, self.source = raw, source
-
-    def _lookup(self, key: str) -> Any:
-        node: Any = self.raw
-        for part in key.split("."):
-            if not isinstance(node, dict) or part not in node:
-                raise ConfigError(f"{self.source}: missing field '{key}'")
-            node = node[part]
-        return node
-
-    def get(self, key: str, kind: type) -> Any:
-        value = self._lookup(key)
-        if not isinstance(value, kind):
-            raise ConfigError(f"{self.source}: field '{key}' must be a {kind.__name__}, got {type(value).__name__}")
-        return value
-
-    def number(self, key: str) -> float:
-        value = self._lookup(key)
-        if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
-            raise ConfigError(f"{self.source}: field '{key}' must be a finite number, got {value!r}")
-        return float(value)
-
-    def vector(self, key: str, n: int) -> np.ndarray:
-        value = self._lookup(key)
-        ok = isinstance(value, list) and len(value) == n and all(
-            isinstance(x, int | float) and not isinstance(x, bool) for x in value)
-        if not ok or not np.all(np.isfinite(np.asarray(value, dtype=float))):
-            raise ConfigError(f"{self.source}: field '{key}' must be a list of {n} finite numbers")
-        return np.asarray(value, dtype=float)
-
-    def matrix(self, key: str, shape: tuple[int, int]) -> np.ndarray:
-        value = self._lookup(key)
-        if not isinstance(value, list) or len(value) != shape[0]:
-            raise ConfigError(f"{self.source}: field '{key}' must be a list of {shape[0]} rows of {shape[1]} numbers")
-        return np.array([self._row(key, i, row, shape[1]) for i, row in enumerate(value)])
-
-    def _row(self, key: str, i: int, row: Any, n: int) -> np.ndarray:
-        ok = isinstance(row, list) and len(row) == n and all(
-            isinstance(x, int | float) and not isinstance(x, bool) for x in row)
-        if not ok or not np.all(np.isfinite(np.asarray(row, dtype=float))):
-            raise ConfigError(f"{self.source}: field '{key}[{i}]' must be a list of {n} finite numbers")
-        return np.asarray(row, dtype=float)
