@@ -169,18 +169,18 @@ class TeleopSession:
 
     def reset(self) -> None:
         """Reset the scene (seeded) and the controller; the hand starts at the task posture and holds it."""
-        if self.task is not None:
-            self.task.reset(self.sim.data, seed=self.config.seed)
-            q0 = self.task.posture()
-        else:
-            self.sim.set_joint_positions(self.desc.home)
-            q0 = self.desc.home
-        self.controller.reset()
-        self.controller.set_joint_targets(q0)
+        with self.lock:  # a real-time control thread may be stepping the scene
+            if self.task is not None:
+                self.task.reset(self.sim.data, seed=self.config.seed)
+                q0 = self.task.posture()
+            else:
+                self.sim.set_joint_positions(self.desc.home)
+                q0 = self.desc.home
+            self.controller.reset()
+            self.controller.set_joint_targets(q0)
         self.targets = self.controller.ik.fingertips(q0)
         self.pipeline.reset()
         self.frame_index = 0
-        self.episode_start = self.backend.read().stamp if hasattr(self, "backend") else 0.0
 
     def _keypoint_model(self):
         if self.keypoints is None:
