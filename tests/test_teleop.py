@@ -81,6 +81,7 @@ def test_headless_video_through_the_hand_model(tmp_path: Path, shared_dir: Path)
     assert _frames(out) == 8 == status.frame
     assert status.presence > 0.9
     assert session.keypoints.stats.detector_runs == 1  # tracking: the palm detector ran on the first frame only
+    assert session.sim.stopped  # run_teleop always ends with the torques off
 
 
 def test_realtime_control_thread_keeps_its_rate() -> None:

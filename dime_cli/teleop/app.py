@@ -61,6 +61,10 @@ class Viewer:
 
         self.handle = mujoco.viewer.launch_passive(session.model, session.sim.data, key_callback=key_callback,
                                                    show_left_ui=False, show_right_ui=False)
+        with self.handle.lock():  # frame the hand and, beside it, the operator's skeleton
+            cam = self.handle.cam
+            cam.lookat[:] = (0.02, -0.12, 0.03)
+            cam.distance, cam.azimuth, cam.elevation = 0.55, 200.0, -40.0
 
     def __call__(self, session: TeleopSession, result: FrameResult) -> bool:
         if not self.handle.is_running():
@@ -70,7 +74,7 @@ class Viewer:
             scene.ngeom = 0
             add_spheres(scene, result.targets, 0.007, (1.0, 0.3, 0.2, 0.5))
             if result.landmarks is not None:
-                add_skeleton(scene, result.landmarks, origin=np.array([0.05, -0.25, 0.05]))
+                add_skeleton(scene, result.landmarks, origin=np.array([0.0, -0.22, 0.03]))
             self.handle.sync()
         return False
 
@@ -80,33 +84,38 @@ class Viewer:
 
 def run_teleop(config: TeleopConfig, console: Console | None = None, session: TeleopSession | None = None,
                title: str = "dime teleop") -> LoopStatus:
-    """Run teleoperation with live feedback until the source ends or the operator stops; returns the last status."""
+    """Run teleoperation with live feedback until the source ends or the operator stops; returns the last status.
+
+    The session is closed at the end whatever happens (torques off, servo off on the real hand).
+    """
     console = console or Console()
+    if config.out is None and not config.headless and not has_display():
+        raise DimeError("no display for the viewer: use --headless (with --out clip.mp4 to see the run)")
     session = session or TeleopSession(config)
-    feedback: SideBySide | Viewer | None = None
-    if config.out is not None:
-        feedback = SideBySide(session, Path(config.out), config.view_size)
-    elif not config.headless:
-        if not has_display():
-            raise DimeError("no display for the viewer: use --headless (with --out clip.mp4 to see the run)")
-        feedback = Viewer(session)
-    ok = False
-    try:
-        with Live(render_panel(session.status, session.timer, title), console=console, refresh_per_second=4,
-                  transient=False) as live:
+    written = None
+    with session:
+        feedback: SideBySide | Viewer | None = None
+        if config.out is not None:
+            feedback = SideBySide(session, Path(config.out), config.view_size)
+        elif not config.headless:
+            feedback = Viewer(session)
+        ok = False
+        try:
+            with Live(render_panel(session.status, session.timer, title), console=console, refresh_per_second=4,
+                      transient=False) as live:
 
-            def on_frame(s: TeleopSession, result: FrameResult) -> bool:
-                stop = bool(feedback(s, result)) if feedback is not None else False
-                if result.status.frame % 3 == 0:
-                    live.update(render_panel(s.status, s.timer, title))
-                return stop
+                def on_frame(s: TeleopSession, result: FrameResult) -> bool:
+                    stop = bool(feedback(s, result)) if feedback is not None else False
+                    if result.status.frame % 3 == 0:
+                        live.update(render_panel(s.status, s.timer, title))
+                    return stop
 
-            with contextlib.suppress(KeyboardInterrupt):
-                session.run(on_frame)
-            live.update(render_panel(session.status, session.timer, title))
-        ok = True
-    finally:
-        written = feedback.close(ok) if feedback is not None else None
+                with contextlib.suppress(KeyboardInterrupt):
+                    session.run(on_frame)
+                live.update(render_panel(session.status, session.timer, title))
+            ok = True
+        finally:
+            written = feedback.close(ok) if feedback is not None else None
     console.print(summary_table(session.timer))
     if written is not None:
         console.print(f"wrote [bold]{written}[/] ({session.status.frame} frames)")

@@ -61,7 +61,8 @@ class TeleopConfig:
     hand_model: str | None = None
     """MediaPipe hand model bundle (.task) or folder; None: $DIME_HAND_MODEL, then the user cache."""
     realtime: bool | None = None
-    """Pace the control loop to wall-clock time; None: yes for webcams and the CAN hand, no (lockstep) for files."""
+    """Pace the control loop to wall-clock time; None: yes for webcams, the CAN hand and the viewer, no (lockstep)
+    for headless runs on files."""
     headless: bool = False
     """No windows; with ``out`` the side-by-side view is written to a video instead."""
     out: Path | None = None
@@ -136,7 +137,9 @@ class TeleopSession:
         self.keypoints = None  # created on the first camera image, so landmark files need no model
         self.pipeline = build_pipeline(config.retargeter, config.profile, self.desc)
         self.controller = HandController(self.desc, config.controller)
-        self.realtime = config.realtime if config.realtime is not None else (config.is_live() or config.backend == "can")
+        # Real time for a webcam, the real hand, and a viewer (a file then plays at its own speed); else lockstep.
+        auto = config.is_live() or config.backend == "can" or not config.headless
+        self.realtime = config.realtime if config.realtime is not None else auto
         self.backend = self._make_backend()
         self.backend_is_sim = config.backend == "mujoco"
         self.timer = StageTimer()

@@ -64,14 +64,14 @@ def add_spheres(scene: mujoco.MjvScene, points: np.ndarray, radius: float, rgba:
         scene.ngeom += 1
 
 
-def add_skeleton(scene: mujoco.MjvScene, landmarks: HandLandmarks, origin: np.ndarray, scale: float = 0.9) -> None:
+def add_skeleton(scene: mujoco.MjvScene, landmarks: HandLandmarks, origin: np.ndarray, scale: float = 0.45) -> None:
     """Draw the operator's hand skeleton into a 3-D scene beside the robot hand (for the interactive viewer).
 
-    The image landmarks are laid on the z = const plane at ``origin``, image x -> world -y, image y -> world -x, so
-    the operator sees their hand next to the robot's, at a similar size.
+    The image landmarks are laid on the z = const plane with the wrist at ``origin``, image up -> world +x (the
+    fingers point the robot's way), image x -> world -y; ``scale`` metres per image width.
     """
     pts = landmarks.image[:, :2] - landmarks.image[0, :2]
-    world = np.column_stack([-pts[:, 1], -pts[:, 0], np.zeros(len(pts))]) * scale * 0.25 + origin
+    world = np.column_stack([-pts[:, 1], -pts[:, 0], np.zeros(len(pts))]) * scale + origin
     for a, b in HAND_EDGES:
         if scene.ngeom >= scene.maxgeom:
             return
