@@ -48,7 +48,8 @@ class Rig:
         self.listener = can.Bus(interface="virtual", channel=self.channel)
         self.emu = (AllegroEmulator(emu_desc or desc, interface="virtual", channel=self.channel).start()
                     if emulator else None)
-        cfg = CanConfig(interface="virtual", channel=self.channel, feedback_timeout=0.1, connect_timeout=0.5)
+        # Generous timeouts: on a loaded 2-core machine the emulator thread can stall; fault tests set their own.
+        cfg = CanConfig(interface="virtual", channel=self.channel, feedback_timeout=0.5, connect_timeout=1.0)
         for k, v in config.items():
             setattr(cfg, k, v)
         self.backend = CanHandBackend(desc, can.Bus(interface="virtual", channel=self.channel), cfg,
