@@ -23,7 +23,7 @@ def test_scripted_operator_succeeds(task: str) -> None:
 
 
 def test_scripted_rotate_turns_the_cube() -> None:
-    # 6 s of the gait turn the cube by tens of degrees (a full 90 degrees takes ~10-40 s; see docs/learning.md).
+    # 6 s of the gait turn the cube by tens of degrees (a full 90 degrees takes ~10 s; see docs/learning.md).
     result = evaluate(ScriptedPolicy("rotate", 30.0), "rotate", trials=1, seed=0, action_hz=30.0,
                       options={"time_limit": 6.0})
     assert result.trials[0].angle_deg > 20.0 and result.trials[0].outcome != "dropped"
@@ -53,4 +53,4 @@ def test_scripted_policy_file_and_errors(tmp_path: Path) -> None:
         loaded.act(Observation(np.zeros(15), "rotate"))
     with pytest.raises(ConfigError, match="no scripted operator for task 'juggle'"):
         ScriptedPolicy("juggle")
-    assert gait_defaults("rotate")["period"] == 1.0
+    assert gait_defaults("rotate")["period"] == 1.6

@@ -31,8 +31,8 @@ import numpy as np
 from dime_cli.can import protocol as P
 from dime_cli.can.receiver import FeedbackReceiver
 from dime_cli.can.safety import StallDetector, TargetWatchdog, TorqueGuard
-from dime_cli.control.clock import realtime_thread
 from dime_cli.control.backend import HandBackend, JointState
+from dime_cli.control.clock import realtime_thread
 from dime_cli.errors import ConfigError, DimeError, SafetyError
 from dime_cli.hand.description import HandDescription
 from dime_cli.hand.model import CONTROL_HZ

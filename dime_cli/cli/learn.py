@@ -99,6 +99,8 @@ def eval_(
     target_angle: float | None = typer.Option(None, "--target-angle", help="rotate/spin: success angle (degrees)."),
     action_hz: float | None = typer.Option(None, "--action-hz", help="Rate at which the policy acts (default 5 Hz as "
                                            "recorded; 30 Hz for the scripted operator)."),
+    stream_hz: float = typer.Option(30.0, "--stream-hz", help="Between two actions, stream targets linearly at this "
+                                    "rate, as teleoperation does (0: hold each action)."),
     video: Path | None = typer.Option(None, "--video", help="Write the first trial(s) to this mp4."),
     video_trials: int = typer.Option(1, "--video-trials", min=1, help="How many trials --video records."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON instead of a table."),
@@ -112,7 +114,7 @@ def eval_(
     pol = ScriptedPolicy(task, hz) if policy == "scripted" else load_policy(Path(policy))
     options = {} if target_angle is None else {"target_angle_deg": target_angle}
     if as_json:
-        result = evaluate(pol, task, trials, seed, options, hz, video)
+        result = evaluate(pol, task, trials, seed, options, hz, video, stream_hz=stream_hz)
         typer.echo(json.dumps(result.to_dict(), indent=2))
         return
     with _progress() as bar:
@@ -123,7 +125,7 @@ def eval_(
             wins[0] += r.outcome == "success"
             bar.update(job, completed=i + 1, info=f"{wins[0]}/{i + 1} succeeded")
 
-        result = evaluate(pol, task, trials, seed, options, hz, video, video_trials, tick)
+        result = evaluate(pol, task, trials, seed, options, hz, video, video_trials, tick, stream_hz)
     lo, hi = result.interval
     table = Table(title=f"{pol.kind} policy on {task}")
     for col in ("trials", "successes", "success rate", "95% Wilson", "mean time to success"):
@@ -148,6 +150,8 @@ def benchmark(
     data: Path | None = typer.Option(None, "--data", help="Folder with one subfolder of episodes per task "
                                      "(default: the bundled scripted demonstrations)."),
     out: Path = typer.Option(Path("benchmark"), "--out", "-o", help="Folder for table.md, table.csv, table.png."),
+    stream_hz: float = typer.Option(30.0, "--stream-hz", help="Between two 5 Hz actions, stream targets linearly "
+                                    "at this rate (0: hold each action)."),
     option: list[str] = typer.Option([], "--option", help="METHOD.KEY=VALUE: a learner option for one row "
                                      "(repeatable), e.g. bc.epochs=20."),
 ) -> None:
@@ -169,7 +173,7 @@ def benchmark(
             done[0] += 1
             bar.update(job, completed=done[0], info=f"{m} on {c}: {100 * r.success_rate:.0f}%")
 
-        result = run_benchmark(rows, cols, demos, trials, seed, data, overrides, tick)
+        result = run_benchmark(rows, cols, demos, trials, seed, data, overrides, tick, stream_hz)
     console.print(result.to_markdown(), markup=False, highlight=False)
     for p in result.write(out):
         console.print(f"wrote {p}")

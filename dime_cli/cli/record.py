@@ -39,14 +39,30 @@ def record(
         raise DimeError(f"--operator must be 'human' or 'scripted', got {operator!r}")
     config = o.teleop_config(source, task, hand, backend, can_interface, can_channel, dry_run, retargeter, profile,
                              hand_model, headless, None, seed, duration, realtime, rt_priority)
-    rec = RecordConfig(out=out, count=count, operator=operator, robot_image_hz=robot_image_hz,
-                       max_seconds=max_seconds)
-    policy = None
     if operator == "scripted":
-        from dime_cli.learn.scripted import scripted_operator
-
         if config.task is None:
             raise DimeError("--operator scripted needs a task (--task flip, spin or rotate)")
-        policy = scripted_operator(config.task)
-        config.source, config.headless, config.realtime = "clock", True, False
-    record_episodes(config, rec, operator=policy)
+        _record_scripted(config.task, count, out, seed, robot_image_hz, max_seconds)
+        return
+    rec = RecordConfig(out=out, count=count, operator=operator, robot_image_hz=robot_image_hz,
+                       max_seconds=max_seconds)
+    record_episodes(config, rec)
+
+
+def _record_scripted(task: str, count: int, out: Path, seed: int, robot_image_hz: float,
+                     max_seconds: float | None) -> None:
+    """The task's scripted operator in simulation (the learn extra's demonstrations): progress bar, success rate."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from dime_cli.learn.record import ScriptedRecordConfig, record_scripted
+    from dime_cli.teleop.recording import summary_table
+
+    console = Console()
+    cfg = ScriptedRecordConfig(robot_image_hz=robot_image_hz, max_seconds=max_seconds)
+    with Progress(TextColumn(f"scripted {task}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TextColumn("{task.fields[last]}"), console=console) as bar:
+        job = bar.add_task("episodes", total=count, last="")
+        summaries = record_scripted(task, count, out, seed=seed, config=cfg,
+                                    progress=lambda i, s: bar.update(job, advance=1, last=f"{s.status} {s.path.name}"))
+    console.print(summary_table(summaries))

@@ -20,7 +20,8 @@ def realtime_thread(priority: int) -> bool:
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # 0: this thread, on Linux
     except OSError as exc:
-        logging.getLogger("dime.control").warning("real-time priority %d not permitted (%s): running at normal priority", priority, exc)
+        logging.getLogger("dime.control").warning(
+            "real-time priority %d not permitted (%s): running at normal priority", priority, exc)
         return False
     return True
 

@@ -1,7 +1,8 @@
 """The hand controller: fingertip targets -> IK -> joint targets -> PD + gravity compensation torques.
 
-Rates (the paper's): fingertip targets arrive at camera rate (~30 Hz) through :meth:`HandController.set_fingertip_targets`;
-:meth:`HandController.torque` runs every control period (300 Hz). One code path for every :class:`HandBackend`.
+Rates (the paper's): fingertip targets arrive at camera rate (~30 Hz) through
+:meth:`HandController.set_fingertip_targets`; :meth:`HandController.torque` runs every control period (300 Hz).
+One code path for every :class:`HandBackend`.
 
 Safety, applied every control step, in this order:
 

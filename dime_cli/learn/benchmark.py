@@ -33,6 +33,8 @@ COLUMNS: dict[str, tuple[str, str, dict[str, Any]]] = {
 METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "inn": ("INN (state)", "inn", {}),
     "bc": ("BC (state, paper's model)", "bc", {"preset": "paper"}),
+    "bc-norm": ("BC (state, normalised)", "bc", {"preset": "norm"}),
+    "bc-noise": ("BC (state, normalised + noise)", "bc", {"preset": "norm+noise"}),
     "bc-fixed": ("BC (state, norm + noise + chunk)", "bc", {"preset": "norm+noise+chunk"}),
     "vinn": ("VINN (image)", "vinn", {}),
     "vbc": ("BC (image, paper's model)", "vbc", {"preset": "paper"}),
@@ -53,6 +55,23 @@ class BenchmarkResult:
     """Evaluation episodes per cell."""
     cells: dict[tuple[str, str], EvalResult] = field(default_factory=dict)
     """(method, column) -> its evaluation."""
+
+    @classmethod
+    def from_csv(cls, path: Path) -> BenchmarkResult:
+        """Read a ``table.csv`` back (to merge runs or redraw the chart); per-trial details are not kept there."""
+        from dime_cli.learn.evaluate import TrialResult
+
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        if not rows:
+            raise DimeError(f"{path}: no benchmark rows")
+        result = cls(int(rows[0]["demos"]), int(rows[0]["trials"]))
+        for row in rows:
+            n, k = int(row["trials"]), int(row["successes"])
+            mt = float(row["mean_time_to_success_s"] or 0.0)
+            trials = [TrialResult(i, "success" if i < k else "timeout", mt, 0.0) for i in range(n)]
+            result.cells[(row["method"], row["column"])] = EvalResult(row["task"], {}, row["method"], trials)
+        return result
 
     def methods(self) -> list[str]:
         """Rows, in run order."""
@@ -123,8 +142,8 @@ class BenchmarkResult:
                 lo, hi = r.interval
                 xs.append(j + (i - (len(methods) - 1) / 2) * width)
                 ys.append(100 * r.success_rate)
-                err[0].append(100 * (r.success_rate - lo))
-                err[1].append(100 * (hi - r.success_rate))
+                err[0].append(max(0.0, 100 * (r.success_rate - lo)))  # rounding can make these -1e-15
+                err[1].append(max(0.0, 100 * (hi - r.success_rate)))
             ax.bar(xs, ys, width, yerr=err, capsize=2, label=METHODS[m][0])
         ax.set_xticks(range(len(cols)), [COLUMNS[c][0] for c in cols])
         ax.set_ylabel("success (%)")
@@ -138,7 +157,8 @@ class BenchmarkResult:
 
 def run_benchmark(methods: list[str], columns: list[str], demos: int = 10, trials: int = 10, seed: int = 0,
                   data_dir: Path | None = None, overrides: dict[str, dict[str, Any]] | None = None,
-                  progress: Callable[[str, str, EvalResult], None] | None = None) -> BenchmarkResult:
+                  progress: Callable[[str, str, EvalResult], None] | None = None,
+                  stream_hz: float = 30.0) -> BenchmarkResult:
     """Train every method on every task's first ``demos`` demonstrations and evaluate it on every column."""
     bad = [m for m in methods if m not in METHODS] + [c for c in columns if c not in COLUMNS]
     if bad:
@@ -157,7 +177,7 @@ def run_benchmark(methods: list[str], columns: list[str], demos: int = 10, trial
                 cache[task] = load_demonstrations(data_dir / task, task, images=True).first(demos)
             if task not in policies:
                 policies[task] = train_policy(learner, cache[task], options)
-            r = evaluate(policies[task], task, trials, seed, task_options)
+            r = evaluate(policies[task], task, trials, seed, task_options, stream_hz=stream_hz)
             result.cells[(m, c)] = r
             if progress is not None:
                 progress(m, c, r)

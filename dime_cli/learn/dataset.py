@@ -95,8 +95,13 @@ def from_arrays(task: str, states: list[np.ndarray], actions: list[np.ndarray],
                           episode, imgs)
 
 
-def load_demonstrations(path: Path, task: str | None = None, images: bool = True) -> Demonstrations:
-    """Demonstrations from a folder of ``.mcap`` episodes, one ``.mcap`` file, or an ``.npz`` export."""
+def load_demonstrations(path: Path, task: str | None = None, images: bool = True,
+                        threshold: float | None = None) -> Demonstrations:
+    """Demonstrations from a folder of ``.mcap`` episodes, one ``.mcap`` file, or an ``.npz`` export.
+
+    ``threshold`` (episodes only) re-applies the 2 cm filter at another distance to the unfiltered 5 Hz stream
+    (m; 0 keeps every sample); None takes the transitions as filtered when recorded.
+    """
     path = Path(path)
     if path.suffix == ".npz" and path.is_file():
         with np.load(path, allow_pickle=False) as z:
@@ -105,7 +110,7 @@ def load_demonstrations(path: Path, task: str | None = None, images: bool = True
     elif path.is_dir() or path.suffix == ".mcap":
         from dime_cli.learn.episodes_io import read_episode_folder
 
-        demo = read_episode_folder(path, images=images)
+        demo = read_episode_folder(path, images=images, threshold=threshold)
     else:
         raise DimeError(f"{path}: expected a folder of .mcap episodes, an .mcap file or an .npz export")
     if task is not None and demo.task != task:

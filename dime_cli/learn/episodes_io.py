@@ -35,9 +35,11 @@ def robot_images(episode: Episode, stamps: np.ndarray) -> np.ndarray | None:
     return np.stack([by_time[int(s)] for s in stamps])
 
 
-def read_episode_folder(path: Path, images: bool = True, task: str | None = None) -> Demonstrations:
-    """The filtered transitions of every complete episode under ``path`` (a folder or one .mcap), in file order."""
-    episodes, transitions, _ = load_transitions(Path(path), task=task)
+def read_episode_folder(path: Path, images: bool = True, task: str | None = None,
+                        threshold: float | None = None) -> Demonstrations:
+    """The filtered transitions of every complete episode under ``path`` (a folder or one .mcap), in file order;
+    ``threshold`` re-filters the unfiltered 5 Hz stream at another distance (m; 0 keeps every sample)."""
+    episodes, transitions, _ = load_transitions(Path(path), threshold=threshold, task=task)
     tasks = {e.meta.get("task", "") for e in episodes}
     if len(tasks) != 1:
         raise DimeError(f"{path}: episodes of several tasks ({', '.join(sorted(tasks))}); give one task's folder")

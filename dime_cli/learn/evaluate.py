@@ -100,11 +100,16 @@ def policy_image_size(policy: Policy) -> int:
 
 def evaluate(policy: Policy, task: str, trials: int = 50, seed: int = 0, options: dict[str, Any] | None = None,
              action_hz: float = 5.0, video: Path | None = None, video_trials: int = 1,
-             progress: Callable[[int, TrialResult], None] | None = None) -> EvalResult:
-    """Run ``trials`` seeded episodes of ``policy`` on ``task``; ``video`` records the first ``video_trials``."""
+             progress: Callable[[int, TrialResult], None] | None = None, stream_hz: float = 30.0,
+             ramp: float = 1.0) -> EvalResult:
+    """Run ``trials`` seeded episodes of ``policy`` on ``task``; ``video`` records the first ``video_trials``.
+
+    ``stream_hz``: targets between two actions stream linearly at this rate (0 holds each action).
+    """
     if trials < 1:
         raise DimeError(f"--trials: expected at least 1, got {trials}")
-    sim = TaskSim(task, options, SimConfig(action_hz=action_hz, image_size=policy_image_size(policy)))
+    sim = TaskSim(task, options, SimConfig(action_hz=action_hz, image_size=policy_image_size(policy),
+                                           stream_hz=stream_hz, ramp=ramp))
     policy.check(sim.reset(seed))  # refuse a policy of another task before running anything
     writer = None
     if video is not None:

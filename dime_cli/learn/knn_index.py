@@ -14,7 +14,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-AUTO_THRESHOLD = 20_000
+AUTO_THRESHOLD = 5_000
 """Above this many points ``build_index(kind='auto')`` builds the tree (measured by ``dime bench learn``)."""
 
 

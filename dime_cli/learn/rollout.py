@@ -38,6 +38,12 @@ class SimConfig:
     """Hand description name or file."""
     image_size: int = 0
     """Side of the square robot image rendered with each observation (pixels); 0: no images."""
+    stream_hz: float = 30.0
+    """Rate at which targets reach the IK, as in teleoperation: between two actions the targets move linearly from
+    the previous action to the new one at this rate (0: hold each action for the whole period)."""
+    ramp: float = 1.0
+    """Fraction of the action period over which the streamed targets reach the new action (1: linearly over the
+    whole period; smaller: sooner, then held)."""
     camera: str = "side"
     """Scene camera for robot images (``dime record`` renders its robot images from ``side``)."""
 
@@ -64,6 +70,7 @@ class TaskSim:
         self.steps_per_action = max(1, round(300.0 / self.config.action_hz))
         self._renderers: dict[tuple[int, str], Any] = {}
         self.status: TaskStatus | None = None
+        self._last_targets: np.ndarray | None = None
         self.state_hooks: list[Callable[[JointState], None]] = []
         """Called after every control period with the joint state (the recorder logs them)."""
 
@@ -78,6 +85,7 @@ class TaskSim:
         self.backend.stopped = False
         self.controller.reset()
         self.controller.set_joint_targets(self.task.posture())
+        self._last_targets = None
         for _ in range(round(SETTLE_S * 300)):
             self.controller.step(self.backend)
         self.task.reset_trackers(self.data)
@@ -96,9 +104,15 @@ class TaskSim:
     def step(self, targets: np.ndarray) -> TaskStatus:
         """Apply fingertip targets and run the control loop until the next action is due or the episode ends."""
         targets = np.asarray(targets, dtype=np.float64).reshape(4, 3)
-        self.controller.set_fingertip_targets(targets, self.backend.read().q)
+        start = self._last_targets if self._last_targets is not None else targets
+        self._last_targets = targets
+        n = self.steps_per_action
+        every = max(1, round(300.0 / self.config.stream_hz)) if self.config.stream_hz > 0 else n
         status = self.status
-        for _ in range(self.steps_per_action):
+        for i in range(n):
+            if i % every == 0:
+                g = min(1.0, (i + every) / max(1.0, n * self.config.ramp))
+                self.controller.set_fingertip_targets(start + (targets - start) * g, self.backend.read().q)
             state = self.controller.step(self.backend)
             for hook in self.state_hooks:
                 hook(state)

@@ -126,6 +126,8 @@ class SpinGait(Gait):
     """Centre angles of the index, middle and ring sweeps about the hub (degrees, 0 = +x)."""
     period: float = 1.5
     """Seconds per sweep cycle."""
+    phases: tuple[float, float, float] = (0.5, 0.6, 0.9)
+    """Ends of the sweep, the descent and the return, as fractions of the cycle (the rest is the ascent)."""
 
     def __init__(self, home: np.ndarray, object_position: np.ndarray, **params: Any) -> None:
         Gait.__init__(self, home, object_position)
@@ -138,13 +140,14 @@ class SpinGait(Gait):
 
     def _finger(self, centre: float, f: float) -> np.ndarray:
         lo, hi, span = self.return_z, self.sweep_z, self.span_deg
-        if f < 0.5:
-            return self._point(centre - span + 2 * span * f / 0.5, hi)
-        if f < 0.6:
-            return self._point(centre + span, hi + (lo - hi) * (f - 0.5) / 0.1)
-        if f < 0.9:
-            return self._point(centre + span - 2 * span * (f - 0.6) / 0.3, lo)
-        return self._point(centre - span, lo + (hi - lo) * (f - 0.9) / 0.1)
+        a, b, c = self.phases
+        if f < a:  # sweep through the pegs
+            return self._point(centre - span + 2 * span * f / a, hi)
+        if f < b:  # straight down, clear of the pegs
+            return self._point(centre + span, hi + (lo - hi) * (f - a) / (b - a))
+        if f < c:  # back underneath them
+            return self._point(centre + span - 2 * span * (f - b) / (c - b), lo)
+        return self._point(centre - span, lo + (hi - lo) * (f - c) / (1.0 - c))  # straight up
 
     def targets(self, t: float, obs: Observation) -> np.ndarray:
         f = (t % self.period) / self.period
@@ -158,14 +161,20 @@ class SpinGait(Gait):
 class RotateGait(Gait):
     """Alternating ring-finger and thumb pushes: a counter-clockwise couple on the cube, kept centred."""
 
-    period: float = 1.0
+    period: float = 1.6
     """Seconds per cycle (ring push in the first half, thumb push in the second)."""
     ring_offset: float = 0.02
     """The ring finger pushes this far (m) towards +y from the cube's centre line."""
     thumb_offset: float = 0.02
     """The thumb pushes this far (m) towards -y from the cube's centre line."""
-    depth: float = 0.015
-    """How far (m) each push goes past first contact with a face aligned to the axes."""
+    thumb_offset_odd: float | None = 0.03
+    """On odd cycles the thumb pushes at this offset instead (m): varying the contact breaks the stalls where one
+    push undoes the other at one orientation of the cube (None: always ``thumb_offset``)."""
+    depth: float = 0.035
+    """How far (m) each push goes past first contact with a face aligned to the axes (deep: a cube turned by
+    30-45 degrees presents its edge much nearer its centre)."""
+    max_depth: float = 0.05
+    """Largest push depth after centring (m)."""
     centring: float = 1.0
     """Push depth added per metre of the cube's x offset from the palm centre (m/m)."""
     approach_s: float = 1.0
@@ -174,8 +183,16 @@ class RotateGait(Gait):
     """Half the cube's edge (m)."""
     tip_radius: float = 0.012
     """Fingertip radius (m)."""
-    palm_x: float = -0.015
-    """x of the palm centre (m)."""
+    palm_x: float = -0.03
+    """x the cube is kept at (m): 1.5 cm behind the palm centre, so that a turned cube's corner clears the middle
+    finger's knuckle."""
+    front_z: float = -0.002
+    """Height of the front finger's push above the cube's centre (m)."""
+    thumb_z: float = -0.002
+    """Height of the thumb's push above the cube's centre (m)."""
+    direction: int = 1
+    """+1: counter-clockwise (ring finger at the front's +y end, thumb at the back's -y end); -1: clockwise
+    (index finger at the front's -y end, thumb at the back's +y end)."""
 
     def __init__(self, home: np.ndarray, object_position: np.ndarray, **params: Any) -> None:
         Gait.__init__(self, home, object_position)
@@ -188,23 +205,27 @@ class RotateGait(Gait):
         if cycle != self._cycle:
             self._cycle, self.anchor = cycle, obs.object_position.copy()
         c = self.anchor
-        z = c[2] - 0.002
         ex = c[0] - self.palm_x
-        d_ring = float(np.clip(self.depth + self.centring * ex, 0.0, 0.03))
-        d_thumb = float(np.clip(self.depth - self.centring * ex, 0.0, 0.03))
+        d_ring = float(np.clip(self.depth + self.centring * ex, 0.0, self.max_depth))
+        d_thumb = float(np.clip(self.depth - self.centring * ex, 0.0, self.max_depth))
         s_ring, s_thumb = (_bump(2 * f), 0.0) if f < 0.5 else (0.0, _bump(2 * f - 1))
         if t < self.approach_s:
             s_ring = s_thumb = 0.0
         clear = self.half_size + self.tip_radius + 0.02
-        ring = np.array([c[0] + clear - (0.02 + d_ring) * s_ring, c[1] + self.ring_offset, z])
-        thumb = np.array([c[0] - clear + (0.02 + d_thumb) * s_thumb, c[1] - self.thumb_offset, z])
+        side = 1.0 if self.direction >= 0 else -1.0
+        finger = 2 if self.direction >= 0 else 0  # ring or index
+        front = np.array([c[0] + clear - (0.02 + d_ring) * s_ring, c[1] + side * self.ring_offset,
+                          c[2] + self.front_z])
+        thumb_offset = self.thumb_offset if self.thumb_offset_odd is None or cycle % 2 == 0 else self.thumb_offset_odd
+        thumb = np.array([c[0] - clear + (0.02 + d_thumb) * s_thumb, c[1] - side * thumb_offset,
+                          c[2] + self.thumb_z])
         tips = self.home.copy()
         if t < self.approach_s:  # come in from above, so neither finger lands on the cube
             g = min(1.0, 2 * t / self.approach_s)
             lift = np.array([0.0, 0.0, 0.04 * min(1.0, 2 * (1 - t / self.approach_s))])
-            ring = self.home[2] + (ring + lift - self.home[2]) * g
+            front = self.home[finger] + (front + lift - self.home[finger]) * g
             thumb = self.home[3] + (thumb + lift - self.home[3]) * g
-        tips[2], tips[3] = ring, thumb
+        tips[finger], tips[3] = front, thumb
         return tips
 
 

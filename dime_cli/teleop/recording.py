@@ -23,7 +23,7 @@ from dime_cli.episodes.writer import EpisodeWriter
 from dime_cli.errors import DimeError
 from dime_cli.render import Renderer, has_display
 from dime_cli.teleop.keys import DISCARD, HINT, QUIT, SAVE, START, KeyReader
-from dime_cli.teleop.session import FrameResult, Operator, TeleopConfig, TeleopSession
+from dime_cli.teleop.session import FrameResult, TeleopConfig, TeleopSession
 from dime_cli.teleop.status import render_panel
 
 
@@ -36,7 +36,8 @@ class RecordConfig:
     count: int = 1
     """Episodes to record (each reset with seed, seed + 1, ...)."""
     operator: str = "human"
-    """``human`` (teleoperated from the source) or ``scripted`` (the task's scripted operator)."""
+    """Who drove the hand, written to the episode's metadata (``human``; scripted episodes come from
+    ``dime_cli.learn.record.record_scripted``)."""
     robot_image_hz: float = 5.0
     """Rate of the rendered robot image (the paper records it with each 5 Hz transition)."""
     robot_image_size: tuple[int, int] = (128, 128)
@@ -107,9 +108,9 @@ def _meta(session: TeleopSession, config: RecordConfig, seed: int) -> EpisodeMet
     options = dataclasses.asdict(session.task.config) if session.task is not None else {}
     return EpisodeMeta(
         task=tc.task or "none", task_options=options, seed=seed, operator=config.operator, calibration=profile.stem,
-        calibration_file=profile if config.operator == "human" else None, backend=tc.backend, hand=session.desc.name,
+        calibration_file=profile, backend=tc.backend, hand=session.desc.name,
         joint_names=session.desc.joint_names, camera_hz=getattr(session.source, "fps", 30.0) or 30.0,
-        source=tc.source, retargeter=tc.retargeter if config.operator == "human" else "scripted",
+        source=tc.source, retargeter=tc.retargeter,
         clock_origin=session.backend.read().stamp,
     )
 
@@ -126,8 +127,8 @@ def _outcome(session: TeleopSession, stopped_by_operator: bool, hit_max_seconds:
             "angle_deg": round(float(status.state.angle) * 57.29577951308232, 2)}
 
 
-def record_episodes(teleop: TeleopConfig, config: RecordConfig, operator: Operator | None = None,
-                    console: Console | None = None, keys: KeyReader | None = None) -> list[EpisodeSummary]:
+def record_episodes(teleop: TeleopConfig, config: RecordConfig, console: Console | None = None,
+                    keys: KeyReader | None = None) -> list[EpisodeSummary]:
     """Record ``config.count`` episodes; each ends on success, drop, timeout, ``max_seconds``, the source's end, or
     the operator's key (s saves now, d discards, q quits). With a terminal or a viewer, each episode waits for space
     to start, so the operator can get ready while the hand already follows them."""
@@ -141,8 +142,8 @@ def record_episodes(teleop: TeleopConfig, config: RecordConfig, operator: Operat
                       f"`dime replay --repair {part}`")
     teleop.stop_when_done = True
     summaries: list[EpisodeSummary] = []
-    keys = keys or KeyReader(enabled=False if operator is not None or teleop.headless else None)
-    with keys, TeleopSession(teleop, operator=operator) as session:
+    keys = keys or KeyReader(enabled=False if teleop.headless else None)
+    with keys, TeleopSession(teleop) as session:
         viewer = None
         if not teleop.headless and has_display():
             from dime_cli.teleop.app import Viewer
@@ -159,7 +160,7 @@ def record_episodes(teleop: TeleopConfig, config: RecordConfig, operator: Operat
                                   f" {summary.frames_kept}/{summary.frames_raw} transitions kept -> {summary.path}")
                 if action == QUIT:
                     break
-                if session.source_ended and operator is None:
+                if session.source_ended:
                     if i + 1 < config.count:
                         console.print("[yellow]the source ended: no more episodes to record[/]")
                     break

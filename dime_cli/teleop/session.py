@@ -29,7 +29,6 @@ from dime_cli.hand import load_hand
 from dime_cli.hand.description import HandDescription
 from dime_cli.hand.model import compile_spec, scene_spec
 from dime_cli.perception.types import Frame, HandLandmarks
-from dime_cli.retarget.pipeline import RetargetOutput
 from dime_cli.teleop.stats import StageTimer
 from dime_cli.teleop.status import LoopStatus
 
@@ -110,19 +109,16 @@ FrameHook = Callable[["TeleopSession", FrameResult], bool | None]
 """Called after every frame; returning True ends the run."""
 StateHook = Callable[[JointState], None]
 """Called after every control step with the joint state (at 300 Hz)."""
-Operator = Callable[["TeleopSession", Frame], np.ndarray]
-"""Replaces perception and retargeting: fingertip targets (4 x 3, wrist frame) for a frame (a scripted operator)."""
 
 
 class TeleopSession:
     """Builds the pipeline from a :class:`TeleopConfig` and runs it; every part is an attribute for tests and hooks."""
 
-    def __init__(self, config: TeleopConfig, operator: Operator | None = None) -> None:
+    def __init__(self, config: TeleopConfig) -> None:
         from dime_cli.perception.sources import open_source
         from dime_cli.retarget import build_pipeline
 
         self.config = config
-        self.operator = operator
         self.desc: HandDescription = load_hand(config.hand)
         self.task = None
         if config.task:
@@ -163,8 +159,9 @@ class TeleopSession:
             from dime_cli.can import open_can_backend
             from dime_cli.can.backend import CanConfig
 
-            backend = open_can_backend(self.config.can_interface, self.config.can_channel, self.desc,
-                                       dry_run=self.config.dry_run, config=CanConfig(rt_priority=self.config.rt_priority))
+            c = self.config
+            backend = open_can_backend(c.can_interface, c.can_channel, self.desc, dry_run=c.dry_run,
+                                       config=CanConfig(rt_priority=c.rt_priority))
             # The target watchdog: no new target for a while (a lost camera) -> hold where the hand is.
             backend.on_target_timeout = lambda state: self.controller.set_joint_targets(state.q)
             return backend
@@ -197,18 +194,14 @@ class TeleopSession:
         """Perception, retargeting and IK for one frame, then (lockstep) the control periods of one frame interval."""
         timer = self.timer
         landmarks = frame.landmarks
-        if self.operator is not None:
-            with timer.time("retarget"):
-                out = RetargetOutput(np.asarray(self.operator(self, frame), dtype=float), "scripted")
-        else:
-            if frame.image is not None and landmarks is None:
-                if self.frame_index == 0:
-                    h, w = frame.image.shape[:2]
-                    self.pipeline.set_aspect(w / h)  # normalized x and y have different pixel scales
-                with timer.time("model"):
-                    landmarks = self._keypoint_model().process(frame.image)
-            with timer.time("retarget"):
-                out = self.pipeline(landmarks, stamp=frame.stamp)
+        if frame.image is not None and landmarks is None:
+            if self.frame_index == 0:
+                h, w = frame.image.shape[:2]
+                self.pipeline.set_aspect(w / h)  # normalized x and y have different pixel scales
+            with timer.time("model"):
+                landmarks = self._keypoint_model().process(frame.image)
+        with timer.time("retarget"):
+            out = self.pipeline(landmarks, stamp=frame.stamp)
         self.targets = out.targets
         state = self.backend.read()
         target_stamp = state.stamp

@@ -1,0 +1,36 @@
+"""TaskSim: seeded resets repeat, targets stream linearly between actions, images render at the asked size."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dime_cli.learn.rollout import SimConfig, TaskSim
+
+
+def test_reset_repeats_and_streaming_is_linear() -> None:
+    sim = TaskSim("rotate", config=SimConfig(action_hz=5.0, stream_hz=30.0, image_size=24))
+    a = sim.reset(7)
+    b = sim.reset(7)
+    np.testing.assert_array_equal(a.state, b.state)
+    assert a.image is not None and a.image.shape == (24, 24, 3)
+    first = b.fingertips.copy()
+    second = first + np.array([0.0, 0.0, 0.01])
+    sim.step(first)
+    seen: list[np.ndarray] = []
+    sim.state_hooks.append(lambda state: seen.append(sim.controller.fingertip_targets.copy()))
+    sim.step(second)
+    distinct = np.unique(np.round([s[0, 2] for s in seen], 9))
+    assert len(seen) == 60 and len(distinct) == 6  # 6 IK updates at 30 Hz within one 5 Hz action
+    np.testing.assert_allclose(np.diff(distinct), 0.01 / 6, atol=1e-9)
+    np.testing.assert_allclose(seen[-1], second)
+    sim.close()
+
+
+def test_hold_without_streaming() -> None:
+    sim = TaskSim("flip", config=SimConfig(action_hz=5.0, stream_hz=0.0))
+    obs = sim.reset(0)
+    seen: list[np.ndarray] = []
+    sim.state_hooks.append(lambda state: seen.append(sim.controller.fingertip_targets.copy()))
+    sim.step(obs.fingertips)
+    sim.step(obs.fingertips + 0.005)
+    assert len({round(float(s[0, 0]), 9) for s in seen[60:]}) == 1
