@@ -11,7 +11,6 @@ One process. Two ways to keep time:
 from __future__ import annotations
 
 import contextlib
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -333,11 +332,6 @@ class TeleopSession:
         return self.status
 
     def _start_control_thread(self) -> None:
-        # Python hands the GIL to a waiting thread only every switch interval (5 ms by default): longer than a
-        # control period. A short interval lets the 300 Hz thread in on time while perception runs Python code.
-        self._switch_interval = sys.getswitchinterval()
-        sys.setswitchinterval(2e-4)
-
         def on_state(state: JointState) -> None:
             for hook in self.state_hooks:
                 hook(state)
@@ -353,7 +347,6 @@ class TeleopSession:
         if thread is None:
             return
         thread.stop()
-        sys.setswitchinterval(self._switch_interval)
         self._last_periods = thread.periods()
         if thread.error is not None:
             self.backend.stop()
