@@ -220,11 +220,17 @@ def test_exception_in_the_loop_turns_the_hand_off(rig: Callable[..., Rig]) -> No
 
 
 def test_ctrl_c_turns_the_hand_off(rig: Callable[..., Rig]) -> None:
-    r = rig()
-    with pytest.raises(KeyboardInterrupt), r.backend.start():
-        r.run(0.1)
-        signal.raise_signal(signal.SIGINT)  # a real SIGINT: Python's handler raises KeyboardInterrupt
-        r.run(1.0)
+    # A process started in the background by a non-interactive shell inherits SIGINT as ignored; Ctrl-C at a
+    # terminal is what is tested here, so install Python's own handler for the test.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        r = rig()
+        with pytest.raises(KeyboardInterrupt), r.backend.start():
+            r.run(0.1)
+            signal.raise_signal(signal.SIGINT)  # a real SIGINT: Python's handler raises KeyboardInterrupt
+            r.run(1.0)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert_ends_with_off_frames(r.host_frames())
     assert r.backend.stop_reason == "stop requested"
 

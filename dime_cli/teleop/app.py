@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import threading
 from pathlib import Path
 
 import cv2
@@ -59,8 +60,10 @@ class Viewer:
     def __init__(self, session: TeleopSession, key_callback=None) -> None:
         import mujoco.viewer
 
+        before = set(threading.enumerate())
         self.handle = mujoco.viewer.launch_passive(session.model, session.sim.data, key_callback=key_callback,
                                                    show_left_ui=False, show_right_ui=False)
+        self._threads = set(threading.enumerate()) - before  # the viewer's (daemon) GUI thread
         with self.handle.lock():  # frame the hand and, beside it, the operator's skeleton
             cam = self.handle.cam
             cam.lookat[:] = (0.02, -0.12, 0.03)
@@ -80,6 +83,9 @@ class Viewer:
 
     def close(self, ok: bool) -> None:
         self.handle.close()
+        # Let the GUI thread tear its GL context down before the interpreter exits (else: a crash at exit).
+        for thread in self._threads:
+            thread.join(timeout=5.0)
 
 
 def run_teleop(config: TeleopConfig, console: Console | None = None, session: TeleopSession | None = None,
