@@ -288,6 +288,14 @@ class Task(ABC):
         return self.body_id
 
 
+def check_rotation_goal(target_angle_deg: float, direction: int) -> None:
+    """Validate the options of an accumulated-rotation goal (rotate, spin)."""
+    if target_angle_deg <= 0:
+        raise ConfigError(f"task option 'target_angle_deg' must be > 0 degrees, got {target_angle_deg}")
+    if direction not in (-1, 0, 1):
+        raise ConfigError(f"task option 'direction' must be -1, 0 or 1, got {direction}")
+
+
 def free_joint_qpos(model: mujoco.MjModel, joint: str) -> slice:
     """The 7 qpos entries (position, quaternion) of a free joint."""
     jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)

@@ -20,6 +20,7 @@ from dime_cli.tasks.base import (
     ObjectState,
     Task,
     TaskConfig,
+    check_rotation_goal,
     free_joint_qpos,
     lower_onto_hand,
     quat_rotation_vector,
@@ -50,10 +51,7 @@ class RotateConfig(TaskConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.target_angle_deg <= 0:
-            raise ConfigError(f"task option 'target_angle_deg' must be > 0 degrees, got {self.target_angle_deg}")
-        if self.direction not in (-1, 0, 1):
-            raise ConfigError(f"task option 'direction' must be -1, 0 or 1, got {self.direction}")
+        check_rotation_goal(self.target_angle_deg, self.direction)
         if not 0.01 <= self.cube_size <= 0.1 or self.cube_mass <= 0:
             raise ConfigError("task options 'cube_size' must be in [0.01, 0.1] m and 'cube_mass' > 0 kg")
 

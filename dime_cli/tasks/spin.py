@@ -16,7 +16,7 @@ import numpy as np
 
 from dime_cli.errors import ConfigError
 from dime_cli.hand.description import HandDescription
-from dime_cli.tasks.base import ObjectState, Task, TaskConfig
+from dime_cli.tasks.base import ObjectState, Task, TaskConfig, check_rotation_goal
 
 MARKER_SITE = "knob_marker"
 """Site at the tip of the knob's marked (red) prong; its position is the knob's entry in the 15-d state."""
@@ -50,10 +50,7 @@ class SpinConfig(TaskConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.target_angle_deg <= 0:
-            raise ConfigError(f"task option 'target_angle_deg' must be > 0 degrees, got {self.target_angle_deg}")
-        if self.direction not in (-1, 0, 1):
-            raise ConfigError(f"task option 'direction' must be -1, 0 or 1, got {self.direction}")
+        check_rotation_goal(self.target_angle_deg, self.direction)
         if len(self.knob_position) != 3:
             raise ConfigError(f"task option 'knob_position' must be 3 numbers (m), got {self.knob_position}")
         if min(self.prong_length, self.peg_length, self.knob_mass) <= 0:
