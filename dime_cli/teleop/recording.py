@@ -9,6 +9,7 @@ samples the 5 Hz (state, action) transitions and applies the 2 cm filter itself.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -124,7 +125,7 @@ def _outcome(session: TeleopSession, stopped_by_operator: bool, hit_max_seconds:
             else ended)
     return {"status": kind, "success": bool(status.success), "dropped": bool(status.dropped),
             "duration_s": round(status.time, 3), "reward": status.rewards["total"],
-            "angle_deg": round(float(status.state.angle) * 57.29577951308232, 2)}
+            "angle_deg": round(math.degrees(status.state.angle), 2)}
 
 
 def record_episodes(teleop: TeleopConfig, config: RecordConfig, console: Console | None = None,
