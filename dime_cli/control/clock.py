@@ -85,13 +85,14 @@ class ControlThread(threading.Thread):
     """Runs ``step()`` back to back (the backend's ``wait`` sets the pace) until stopped; records period times.
 
     ``step`` is normally ``HandController.step(backend)``; ``lock`` is held during each step so that a renderer or
-    recorder can read the simulation state consistently. An exception in the loop stops the backend and is kept in
-    :attr:`error` for the caller to re-raise.
+    recorder can read the simulation state consistently, and released while ``pace`` (if given) waits for the
+    next tick: a simulated hand steps instantly, then sleeps out the period outside the lock. An exception in the
+    loop stops the backend and is kept in :attr:`error` for the caller to re-raise.
     """
 
     def __init__(self, step: Callable[[], JointState], backend: HandBackend, lock: threading.Lock,
                  on_state: Callable[[JointState], None] | None = None, max_samples: int = 100_000,
-                 rt_priority: int = 0) -> None:
+                 rt_priority: int = 0, pace: Callable[[], object] | None = None) -> None:
         super().__init__(name="dime-control", daemon=True)
         self.step, self.backend, self.lock, self.on_state = step, backend, lock, on_state
         self.stop_event = threading.Event()
@@ -101,6 +102,7 @@ class ControlThread(threading.Thread):
         self.steps = 0
         self.state: JointState | None = None
         self.rt_priority = rt_priority
+        self.pace = pace
         self.realtime = False
 
     def run(self) -> None:
@@ -109,6 +111,8 @@ class ControlThread(threading.Thread):
             while not self.stop_event.is_set():
                 with self.lock:
                     self.state = self.step()
+                if self.pace is not None:  # wait for the next tick without the lock, so readers get their turn
+                    self.pace()
                 self.steps += 1
                 if self.on_state is not None:
                     self.on_state(self.state)

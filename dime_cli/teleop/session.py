@@ -336,10 +336,13 @@ class TeleopSession:
             for hook in self.state_hooks:
                 hook(state)
 
-        # Only a simulated hand shares state (MjData) with the renderer; a real hand's loop needs no lock.
-        lock = self.lock if self.backend_is_sim else contextlib.nullcontext()
-        self._thread = ControlThread(lambda: self.controller.step(self.backend), self.backend, lock, on_state,
-                                     rt_priority=self.config.rt_priority)
+        if isinstance(self.backend, RealtimeBackend):
+            # The simulated hand shares MjData with the renderer: step it under the lock, sleep outside it.
+            step, lock, pace = (lambda: self.controller.step(self.sim)), self.lock, self.backend.clock.wait
+        else:  # a real hand's backend paces itself and shares nothing with the renderer
+            step, lock, pace = (lambda: self.controller.step(self.backend)), contextlib.nullcontext(), None
+        self._thread = ControlThread(step, self.backend, lock, on_state, rt_priority=self.config.rt_priority,
+                                     pace=pace)
         self._thread.start()
 
     def _stop_control_thread(self) -> None:
