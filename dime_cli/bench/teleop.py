@@ -74,26 +74,30 @@ def _lockstep(report: BenchReport, video: Path, model: str) -> None:
     report.add("palm detector runs (tracking)", detector_runs, f"of {frames} frames")
 
 
-def _jitter(report: BenchReport, video: Path, model: str, seconds: float) -> None:
+def _jitter(report: BenchReport, video: Path, model: str, seconds: float, rt_priority: int = 0) -> None:
     period = 1 / 300
+    label = f"SCHED_FIFO {rt_priority}" if rt_priority else "normal priority"
     # Baseline in the same run: the real-time control thread with no perception (a landmark file source).
-    idle = TeleopConfig(source="demo", task="rotate", headless=True, realtime=True, duration=seconds)
+    idle = TeleopConfig(source="demo", task="rotate", headless=True, realtime=True, duration=seconds,
+                        rt_priority=rt_priority)
     with TeleopSession(idle) as session:
         session.run()
         base = session.control_periods()
-    live = TeleopConfig(source=str(video), task="rotate", headless=True, hand_model=model, realtime=True)
+    live = TeleopConfig(source=str(video), task="rotate", headless=True, hand_model=model, realtime=True,
+                        rt_priority=rt_priority)
     with TeleopSession(live) as session:
         session._keypoint_model()
         session.run()
         busy = session.control_periods()
         fps = session.timer.fps()
     p99_base, p99_busy = (float(np.percentile(p, 99)) * 1e3 for p in (base, busy))
-    report.add("control period p99 while perception runs", p99_busy, "ms", baseline=f"no perception {p99_base:.3f} ms",
-               ratio=p99_busy / p99_base, goal="within 10% of 3.33 ms",
+    report.add(f"control period p99 while perception runs, {label}", p99_busy, "ms",
+               baseline=f"no perception {p99_base:.3f} ms", ratio=p99_busy / p99_base, goal="within 10% of 3.33 ms",
                met=bool(abs(p99_busy - period * 1e3) <= 0.1 * period * 1e3))
-    report.add("control period median while perception runs", float(np.median(busy)) * 1e3, "ms")
-    report.add("control rate while perception runs", 1.0 / float(np.mean(busy)), "Hz", goal="300 Hz")
-    report.add("end-to-end fps, real time (video paced at 30 fps)", fps, "fps", goal=">= 30 fps", met=bool(fps >= 29))
+    report.add(f"control period median while perception runs, {label}", float(np.median(busy)) * 1e3, "ms")
+    report.add(f"control rate while perception runs, {label}", 1.0 / float(np.mean(busy)), "Hz", goal="300 Hz")
+    report.add(f"end-to-end fps, real time (video paced at 30 fps), {label}", fps, "fps", goal=">= 30 fps",
+               met=bool(fps >= 29))
 
 
 def run(quick: bool = False) -> BenchReport:
@@ -105,6 +109,7 @@ def run(quick: bool = False) -> BenchReport:
         model = _hand_model()
         _lockstep(report, video, model)
         _jitter(report, video, model, frames / 30.0)
+        _jitter(report, video, model, frames / 30.0, rt_priority=20)  # root or an rtprio limit; else as normal
     import cv2
 
     report.notes.append(f"{frames} frames of 640x480 video; OpenCV threads: {cv2.getNumThreads()}; "
