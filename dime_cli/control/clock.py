@@ -55,32 +55,6 @@ class PeriodicClock:
         return tick
 
 
-class RealtimeBackend(HandBackend):
-    """Paces a simulated backend to wall-clock time: ``wait`` steps the physics, then waits for the next tick."""
-
-    def __init__(self, inner: HandBackend) -> None:
-        self.inner = inner
-        self.desc = inner.desc
-        self.period = inner.period
-        self.clock = PeriodicClock(inner.period)
-
-    def read(self) -> JointState:
-        return self.inner.read()
-
-    def apply(self, torque: np.ndarray) -> None:
-        self.inner.apply(torque)
-
-    def wait(self) -> None:
-        self.inner.wait()
-        self.clock.wait()
-
-    def stop(self) -> None:
-        self.inner.stop()
-
-    def __getattr__(self, name: str):  # model, data, index, fingertips() of the wrapped backend
-        return getattr(self.inner, name)
-
-
 class ControlThread(threading.Thread):
     """Runs ``step()`` back to back (the backend's ``wait`` sets the pace) until stopped; records period times.
 

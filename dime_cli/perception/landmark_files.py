@@ -53,12 +53,7 @@ def _check_landmarks(arr: np.ndarray, where: str) -> np.ndarray:
 def load_npy_landmarks(path: str | os.PathLike[str], hand: Hand = "auto") -> np.ndarray:
     """(T, 21, 3) landmarks from a ``.npy`` file; a (T, 258) Holistic sequence is converted."""
     path = Path(path)
-    try:
-        arr = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise DimeError(f"{path}: no such landmark file") from None
-    except (ValueError, OSError) as exc:
-        raise DimeError(f"{path}: not a readable .npy array ({exc})") from None
+    arr = _load_npy(path, "landmark file")
     if arr.ndim == 2 and arr.shape[1] == HOLISTIC_WIDTH:
         return holistic_to_landmarks(arr, hand, where=str(path))
     return _check_landmarks(arr, str(path))
@@ -151,10 +146,14 @@ def holistic_to_landmarks(seq: np.ndarray, hand: Hand = "auto", *, where: str = 
 def hands_sequence_to_landmarks(path: str | os.PathLike[str], hand: Hand = "auto") -> np.ndarray:
     """Load a shared Holistic sequence (``sequences/*.npy``, (T, 258)) as one hand's (T, 21, 3) landmarks."""
     path = Path(path)
+    return holistic_to_landmarks(_load_npy(path, "sequence file"), hand, where=str(path))
+
+
+def _load_npy(path: Path, what: str) -> np.ndarray:
+    """A ``.npy`` array, or a one-line DimeError naming the file."""
     try:
-        seq = np.load(path, allow_pickle=False)
+        return np.load(path, allow_pickle=False)
     except FileNotFoundError:
-        raise DimeError(f"{path}: no such sequence file") from None
+        raise DimeError(f"{path}: no such {what}") from None
     except (ValueError, OSError) as exc:
         raise DimeError(f"{path}: not a readable .npy array ({exc})") from None
-    return holistic_to_landmarks(seq, hand, where=str(path))

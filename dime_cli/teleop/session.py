@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from dime_cli.control.backend import HandBackend, JointState
-from dime_cli.control.clock import ControlThread, RealtimeBackend
+from dime_cli.control.clock import ControlThread, PeriodicClock
 from dime_cli.control.controller import ControllerConfig, HandController
 from dime_cli.control.mujoco_backend import MujocoBackend
 from dime_cli.errors import DimeError
@@ -153,7 +153,7 @@ class TeleopSession:
     # ---- set-up ----
     def _make_backend(self) -> HandBackend:
         if self.config.backend == "mujoco":
-            return RealtimeBackend(self.sim) if self.realtime else self.sim
+            return self.sim
         if self.config.backend == "can":
             from dime_cli.can import open_can_backend
             from dime_cli.can.backend import CanConfig
@@ -235,7 +235,7 @@ class TeleopSession:
         return state
 
     def _task_status(self):
-        if self.task is None or self.backend_is_sim is False:
+        if self.task is None or not self.backend_is_sim:
             # On the real hand the scene mirrors the measured joints; the object is not observed (no tracker).
             return None
         with self.lock:
@@ -336,9 +336,10 @@ class TeleopSession:
             for hook in self.state_hooks:
                 hook(state)
 
-        if isinstance(self.backend, RealtimeBackend):
-            # The simulated hand shares MjData with the renderer: step it under the lock, sleep outside it.
-            step, lock, pace = (lambda: self.controller.step(self.sim)), self.lock, self.backend.clock.wait
+        if self.backend_is_sim:
+            # The simulated hand shares MjData with the renderer: step it under the lock, then sleep out the
+            # period on the wall clock outside the lock.
+            step, lock, pace = (lambda: self.controller.step(self.sim)), self.lock, PeriodicClock(self.sim.period).wait
         else:  # a real hand's backend paces itself and shares nothing with the renderer
             step, lock, pace = (lambda: self.controller.step(self.backend)), contextlib.nullcontext(), None
         self._thread = ControlThread(step, self.backend, lock, on_state, rt_priority=self.config.rt_priority,
