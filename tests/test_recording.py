@@ -39,6 +39,18 @@ def test_recorded_episode_has_every_stream_and_replays_exactly(tmp_path: Path) -
     assert result.match and result.tip_error_max < 1e-6 and result.object_error_max < 1e-6
 
 
+def test_real_time_recording_gets_every_control_step_from_the_control_process(tmp_path: Path) -> None:
+    summaries = record_episodes(_config(realtime=True), RecordConfig(out=tmp_path, count=2, max_seconds=1.0,
+                                                                     robot_image_hz=0))
+    assert [s.status for s in summaries] == ["max_seconds", "max_seconds"]
+    for summary in summaries:  # the second episode starts from a fresh reset of the child's scene
+        ep = open_episode(summary.path)
+        t, q, _, _ = ep.joint_states()
+        assert 290 <= len(t) <= 320 and t[0] < 0.05  # 300 Hz for 1 s, from the reset on
+        assert np.allclose(np.diff(t), 1 / 300, atol=1e-6)  # not one step lost between the processes
+        assert len(list(ep.messages("/object/pose"))) >= 25
+
+
 def test_keys_discard_then_save(tmp_path: Path) -> None:
     pressed = iter([START, DISCARD, START, SAVE])
     seen = {"frames": 0}

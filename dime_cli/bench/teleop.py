@@ -77,7 +77,7 @@ def _lockstep(report: BenchReport, video: Path, model: str) -> None:
 def _jitter(report: BenchReport, video: Path, model: str, seconds: float, rt_priority: int = 0) -> None:
     period = 1 / 300
     label = f"SCHED_FIFO {rt_priority}" if rt_priority else "normal priority"
-    # Baseline in the same run: the real-time control thread with no perception (a landmark file source).
+    # Baseline in the same run: the control process with no perception (a landmark file source).
     idle = TeleopConfig(source="demo", task="rotate", headless=True, realtime=True, duration=seconds,
                         rt_priority=rt_priority)
     with TeleopSession(idle) as session:
@@ -114,4 +114,8 @@ def run(quick: bool = False) -> BenchReport:
 
     report.notes.append(f"{frames} frames of 640x480 video; OpenCV threads: {cv2.getNumThreads()}; "
                         "the dex-retargeting figures are the issue's, measured on this CPU, not in this run.")
+    report.notes.append("In real time the 300 Hz loop runs in a control process of its own (dime_cli/control/"
+                        "process.py); its baseline is the same loop with a landmark-file source (no hand model). "
+                        "SCHED_FIFO needs root, CAP_SYS_NICE or an rtprio limit; without it that row repeats normal "
+                        "priority.")
     return report

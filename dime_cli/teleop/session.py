@@ -1,16 +1,17 @@
 """The teleoperation loop: frames -> hand-keypoint model -> retargeting -> IK -> 300 Hz torque control -> hand.
 
-One process. Two ways to keep time:
+Two ways to keep time:
 
-- **real time** (webcam, the CAN hand): a :class:`~dime_cli.control.clock.ControlThread` runs the 300 Hz torque loop
-  while the main thread does perception at camera rate and hands new joint goals over;
+- **real time** (webcam, the CAN hand, the viewer): the 300 Hz torque loop runs in a control process of its own
+  (:class:`~dime_cli.control.process.ControlProcess`: a Python thread would wait for perception's interpreter lock
+  and miss its period) while this process does perception, retargeting and IK at camera rate, hands joint goals over
+  through shared memory and mirrors the hand's state into its own scene for the viewer, the video and the task;
 - **lockstep** (video and landmark files, replay, tests): after each camera frame the backend is stepped through
   exactly the control periods that fit in one frame interval, so a run is deterministic and as fast as the CPU allows.
 """
 
 from __future__ import annotations
 
-import contextlib
 import threading
 import time
 from collections.abc import Callable
@@ -20,9 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from dime_cli.control.backend import HandBackend, JointState
-from dime_cli.control.clock import ControlThread, PeriodicClock
 from dime_cli.control.controller import ControllerConfig, HandController
 from dime_cli.control.mujoco_backend import MujocoBackend
+from dime_cli.control.process import ControlProcess, LoopSpec
 from dime_cli.errors import DimeError
 from dime_cli.hand import load_hand
 from dime_cli.hand.description import HandDescription
@@ -49,7 +50,7 @@ class TeleopConfig:
     can_channel: str | None = None
     """CAN channel, e.g. PCAN_USBBUS1 or can0; None: the interface's default."""
     rt_priority: int = 0
-    """SCHED_FIFO priority (1-99) of the real-time control threads; 0: normal priority (needs root or rtprio)."""
+    """SCHED_FIFO priority (1-99) of the real-time control loop; 0: normal priority (needs root or rtprio)."""
     dry_run: bool = False
     """CAN backend: print the frames it would send instead of sending them."""
     retargeter: str = "planar"
@@ -135,7 +136,9 @@ class TeleopSession:
         # Real time for a webcam, the real hand, and a viewer (a file then plays at its own speed); else lockstep.
         auto = config.is_live() or config.backend == "can" or not config.headless
         self.realtime = config.realtime if config.realtime is not None else auto
-        self.backend = self._make_backend()
+        self._loop: ControlProcess | None = None
+        self.backend: HandBackend | ControlProcess = self._start_control_process() if self.realtime \
+            else self._make_backend()
         self.backend_is_sim = config.backend == "mujoco"
         self.timer = StageTimer()
         self.status = LoopStatus(task=config.task or "", backend=config.backend)
@@ -144,11 +147,13 @@ class TeleopSession:
         self.frame_hooks: list[FrameHook] = []
         self.targets = np.zeros((len(self.desc.fingers), 3))
         self.last_task_status = None
-        self._thread: ControlThread | None = None
-        self._last_periods = np.zeros(0)
         self._frames = None
         self.source_ended = False
-        self.reset()
+        try:
+            self.reset()
+        except BaseException:
+            self.close()
+            raise
 
     # ---- set-up ----
     def _make_backend(self) -> HandBackend:
@@ -166,9 +171,18 @@ class TeleopSession:
             return backend
         raise DimeError(f"--backend must be 'mujoco' or 'can', got {self.config.backend!r}")
 
+    def _start_control_process(self) -> ControlProcess:
+        c = self.config
+        spec = LoopSpec(hand=c.hand, task=c.task, backend=c.backend, can_interface=c.can_interface,
+                        can_channel=c.can_channel, dry_run=c.dry_run, rt_priority=c.rt_priority,
+                        controller=c.controller)
+        self._loop = ControlProcess(spec, len(self.desc.joint_names), self.model.nq, self.model.nv,
+                                    period=self.sim.period).start()
+        return self._loop
+
     def reset(self) -> None:
         """Reset the scene (seeded) and the controller; the hand starts at the task posture and holds it."""
-        with self.lock:  # a real-time control thread may be stepping the scene
+        with self.lock:  # a viewer may be drawing the scene
             if self.task is not None:
                 self.task.reset(self.sim.data, seed=self.config.seed)
                 q0 = self.task.posture()
@@ -177,6 +191,8 @@ class TeleopSession:
                 q0 = self.desc.home
             self.controller.reset()
             self.controller.set_joint_targets(q0)
+        if self._loop is not None:  # the control process resets its scene the same way
+            self._loop.reset(self.config.seed, q0)
         self.targets = self.controller.ik.fingertips(q0)
         self.pipeline.reset()
         self.frame_index = 0
@@ -206,13 +222,16 @@ class TeleopSession:
         target_stamp = state.stamp
         with timer.time("ik"):
             self.controller.set_fingertip_targets(self.targets, state.q)
-        feed = getattr(self.backend, "feed_target", None)
-        if feed is not None:
-            feed()
-        if not self.realtime:
+        if self._loop is not None:
+            self._loop.set_goal(self.controller.q_goal)  # the control process feeds the target watchdog
+            stamp = self._follow_control_process()
+        else:
+            feed = getattr(self.backend, "feed_target", None)
+            if feed is not None:
+                feed()
             with timer.time("control"):
                 state = self._run_lockstep(self._frame_interval())
-        stamp = self.backend.read().stamp
+            stamp = self.backend.read().stamp
         task_status = self._task_status()
         fingertips = self._fingertips()
         self._update_status(frame, landmarks, out, task_status)
@@ -224,6 +243,19 @@ class TeleopSession:
     def _frame_interval(self) -> float:
         fps = getattr(self.source, "fps", 30.0) or 30.0
         return 1.0 / fps
+
+    def _follow_control_process(self) -> float:
+        """Real time: raise what stopped the control process, mirror its scene, replay its steps to the state
+        hooks; returns the time of the mirrored state."""
+        loop = self._loop
+        loop.check()
+        if self.backend_is_sim:
+            with self.lock:
+                stamp = loop.sync(self.sim.data, self.model)
+        for state in loop.drain():
+            for hook in self.state_hooks:
+                hook(state)
+        return stamp if self.backend_is_sim else loop.read().stamp
 
     def _run_lockstep(self, seconds: float) -> JointState:
         n = max(1, round(seconds / self.backend.period))
@@ -266,8 +298,8 @@ class TeleopSession:
             s.progress = f"angle {np.degrees(task_status.state.angle):6.1f} deg"
         periods = self.control_periods()
         bus_status = getattr(self.backend, "status", None)
-        if callable(bus_status):
-            b = bus_status()
+        b = bus_status() if callable(bus_status) else None
+        if b:
             s.extra["bus"] = (f"{b['interface']}:{b['channel']} {b['state']}  feedback {b['feedback_hz']:.0f} Hz  "
                               f"malformed {b['malformed']}  bus errors {b['bus_errors']}  clamped {b['clamped']}"
                               + (f"  STOPPED: {b['stop_reason']}" if b["stop_reason"] else ""))
@@ -279,10 +311,8 @@ class TeleopSession:
             s.control_p99_ms = float(np.percentile(recent, 99)) * 1e3
 
     def control_periods(self) -> np.ndarray:
-        """Measured control periods (s): wall-clock in real time, backend time in lockstep."""
-        if self._thread is not None:
-            return self._thread.periods()
-        return self._last_periods
+        """Measured wall-clock control periods (s) in real time; empty in lockstep (every period is exact)."""
+        return self._loop.periods() if self._loop is not None else np.zeros(0)
 
     # ---- the loop ----
     def run(self, on_frame: FrameHook | None = None, should_stop: Callable[[], bool] | None = None) -> LoopStatus:
@@ -291,8 +321,6 @@ class TeleopSession:
         The source is not rewound: a second call continues where the first stopped (one episode after another).
         """
         hooks = [*self.frame_hooks, *([on_frame] if on_frame else [])]
-        if self.realtime and self._thread is None:
-            self._start_control_thread()  # runs until close(): between episodes the hand keeps holding
         if self._frames is None:
             self._frames = iter(self.source)
         frames = self._frames
@@ -300,66 +328,36 @@ class TeleopSession:
         pace = self.realtime and not self.config.is_live()  # play files at their own rate in real time
         t_start = time.perf_counter()
         first_stamp: float | None = None
-        try:
-            while True:
-                t0 = time.perf_counter()
-                try:
-                    frame = next(frames)
-                except StopIteration:
-                    self.source_ended = True
-                    break
-                self.timer.add("capture", time.perf_counter() - t0)
-                if pace:
-                    first_stamp = frame.stamp if first_stamp is None else first_stamp
-                    delay = t_start + (frame.stamp - first_stamp) - time.perf_counter()
-                    if delay > 0:
-                        time.sleep(delay)
-                if self.config.duration is not None and frame.stamp > self.config.duration:
-                    self.source_ended = True
-                    break
-                result = self.process_frame(frame)
-                if self._thread is not None and self._thread.error is not None:
-                    raise self._thread.error
-                stop = False
-                for hook in hooks:
-                    stop = bool(hook(self, result)) or stop
-                done = result.task_status is not None and result.task_status.done
-                if stop or (self.config.stop_when_done and done) or (should_stop and should_stop()):
-                    break
-        finally:
-            if self._thread is not None and self._thread.error is not None:
-                self._stop_control_thread()
+        while True:
+            t0 = time.perf_counter()
+            try:
+                frame = next(frames)
+            except StopIteration:
+                self.source_ended = True
+                break
+            self.timer.add("capture", time.perf_counter() - t0)
+            if pace:
+                first_stamp = frame.stamp if first_stamp is None else first_stamp
+                delay = t_start + (frame.stamp - first_stamp) - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+            if self.config.duration is not None and frame.stamp > self.config.duration:
+                self.source_ended = True
+                break
+            result = self.process_frame(frame)
+            stop = False
+            for hook in hooks:
+                stop = bool(hook(self, result)) or stop
+            done = result.task_status is not None and result.task_status.done
+            if stop or (self.config.stop_when_done and done) or (should_stop and should_stop()):
+                break
         return self.status
-
-    def _start_control_thread(self) -> None:
-        def on_state(state: JointState) -> None:
-            for hook in self.state_hooks:
-                hook(state)
-
-        if self.backend_is_sim:
-            # The simulated hand shares MjData with the renderer: step it under the lock, then sleep out the
-            # period on the wall clock outside the lock.
-            step, lock, pace = (lambda: self.controller.step(self.sim)), self.lock, PeriodicClock(self.sim.period).wait
-        else:  # a real hand's backend paces itself and shares nothing with the renderer
-            step, lock, pace = (lambda: self.controller.step(self.backend)), contextlib.nullcontext(), None
-        self._thread = ControlThread(step, self.backend, lock, on_state, rt_priority=self.config.rt_priority,
-                                     pace=pace)
-        self._thread.start()
-
-    def _stop_control_thread(self) -> None:
-        thread, self._thread = self._thread, None
-        if thread is None:
-            return
-        thread.stop()
-        self._last_periods = thread.periods()
-        if thread.error is not None:
-            self.backend.stop()
-            raise thread.error
 
     def close(self) -> None:
         """Torques off (always), release the source. Idempotent."""
         try:
-            self._stop_control_thread()
+            if self._loop is not None:
+                self._loop.stop()  # the child turns the torques off
         finally:
             self.backend.stop()
             self.source.close()

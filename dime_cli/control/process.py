@@ -1,0 +1,481 @@
+"""The 300 Hz control loop in a process of its own, fed and read through shared memory.
+
+Why a process and not a thread: CPython runs Python code in one thread at a time (the GIL). Perception,
+retargeting and IK are partly Python, and a control *thread* that woke while they ran waited for them: measured on a
+2-core machine, its period p99 was 4.2-4.9 ms against 3.33 ms, at normal and at SCHED_FIFO priority, and no switch
+interval fixed it (``docs/teleop.md``, "Timing"). In a process of its own the loop shares no interpreter lock with
+perception, so only the OS scheduler stands between it and its period (``--rt-priority`` settles that too).
+
+The child builds its own hand backend -- the simulated scene, or the Allegro hand over CAN with its receive thread
+and watchdogs -- and its own :class:`~dime_cli.control.controller.HandController` from a picklable
+:class:`LoopSpec`, and runs ``controller.step(backend)`` 300 times a second. The parent solves the IK and writes
+joint goals; the child publishes the latest joint state, the full simulation state (the parent mirrors it into its
+own scene for the viewer, the video and the task's status) and a history of every step for recorders.
+
+Safety: the child stops the hand (torques off; servo off on the real hand) when asked, when its loop raises, and when
+the parent process disappears; the CAN backend's feedback and target watchdogs run in the child as they would in
+one process (a new goal feeds the target watchdog).
+"""
+
+from __future__ import annotations
+
+import json
+import mmap
+import os
+import pickle
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from dime_cli.control.backend import JointState
+from dime_cli.control.controller import ControllerConfig
+from dime_cli.errors import DimeError
+
+HISTORY = 4096
+"""Steps of history kept for the parent (13.6 s at 300 Hz); the parent drains it every camera frame."""
+STATUS_BYTES = 8192
+"""Room for the backend's status (JSON) and for an error message."""
+
+# The header's slots (float64).
+_STATE_SEQ, _GOAL_SEQ, _STEPS, _WRITTEN, _STATUS_SEQ, _STATUS_LEN, _OVERRUNS, _HEADER = range(8)
+
+
+@dataclass(frozen=True)
+class LoopSpec:
+    """What the control process builds: everything in it crosses the process boundary by pickling."""
+
+    hand: str = "allegro_right"
+    """Bundled hand name or a hand TOML file."""
+    task: str | None = None
+    """Task scene the simulated hand stands in (the same one the parent mirrors), or None for the hand alone."""
+    backend: str = "mujoco"
+    """mujoco (simulated) or can (the Allegro hand, or its emulator with can_interface=virtual)."""
+    can_interface: str = "pcan"
+    """python-can interface of the CAN backend: pcan, socketcan or virtual."""
+    can_channel: str | None = None
+    """CAN channel; None: the interface's default."""
+    dry_run: bool = False
+    """CAN backend: print the frames instead of sending them."""
+    rt_priority: int = 0
+    """SCHED_FIFO priority (1-99) of the loop; 0: normal priority."""
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    """The torque controller's settings (its IK is not used in the child: goals arrive as joint angles)."""
+    spin: float = 3e-4
+    """Simulated hand: the last part of each period (s) is waited by spinning instead of sleeping, for precision."""
+    start_timeout: float = 60.0
+    """Seconds the parent waits for the child to build its backend (the CAN handshake included)."""
+
+
+class _Layout:
+    """Offsets of the shared float64 block: header, goal, latest state, simulation state, history ring."""
+
+    def __init__(self, n_joints: int, nq: int, nv: int, history: int = HISTORY) -> None:
+        self.n, self.nq, self.nv, self.history = n_joints, nq, nv, history
+        self.goal = slice(_HEADER, _HEADER + n_joints)
+        at = self.goal.stop
+        self.row = 2 + 3 * n_joints  # period, stamp, q, dq, tau
+        self.state = slice(at, at + self.row)
+        at = self.state.stop
+        self.sim = slice(at, at + 1 + nq + nv)  # time, qpos, qvel
+        at = self.sim.stop
+        self.ring = slice(at, at + history * self.row)
+        self.size = self.ring.stop
+
+    @property
+    def nbytes(self) -> int:
+        return 8 * self.size + STATUS_BYTES
+
+    def views(self, buffer: mmap.mmap) -> dict[str, np.ndarray]:
+        block = np.frombuffer(buffer, dtype=np.float64, count=self.size)
+        return {"header": block[:_HEADER], "goal": block[self.goal], "state": block[self.state],
+                "sim": block[self.sim], "ring": block[self.ring].reshape(self.history, self.row),
+                "text": np.frombuffer(buffer, dtype=np.uint8, count=STATUS_BYTES, offset=8 * self.size)}
+
+
+def _shared_memory(nbytes: int) -> int:
+    """A file descriptor of ``nbytes`` of anonymous memory the child inherits (a temporary file where Linux's
+    memfd is missing)."""
+    if hasattr(os, "memfd_create"):
+        fd = os.memfd_create("dime-control")
+    else:  # pragma: no cover - macOS
+        with tempfile.NamedTemporaryFile(prefix="dime-control-", delete=False) as f:
+            fd = os.dup(f.fileno())
+        os.unlink(f.name)
+    os.ftruncate(fd, nbytes)
+    return fd
+
+
+def _row(period: float, state: JointState) -> np.ndarray:
+    return np.concatenate(([period, state.stamp], state.q, state.dq, state.tau))
+
+
+def _unrow(row: np.ndarray, n: int) -> tuple[float, JointState]:
+    q, dq, tau = row[2:2 + n].copy(), row[2 + n:2 + 2 * n].copy(), row[2 + 2 * n:2 + 3 * n].copy()
+    return float(row[0]), JointState(q=q, dq=dq, tau=tau, stamp=float(row[1]))
+
+
+class ControlProcess:
+    """The parent's handle on the control process: start, goals in, states out, reset, stop.
+
+    It duck-types the reading side of a :class:`~dime_cli.control.backend.HandBackend` (``read``, ``period``,
+    ``stop``, ``status``) so that the teleop session reads either the same way.
+    """
+
+    def __init__(self, spec: LoopSpec, n_joints: int, nq: int = 0, nv: int = 0, period: float = 1 / 300) -> None:
+        self.spec = spec
+        self.period = period
+        self.layout = _Layout(n_joints, nq, nv)
+        self._memory_fd = _shared_memory(self.layout.nbytes)
+        self._memory = mmap.mmap(self._memory_fd, self.layout.nbytes)
+        self._v = self.layout.views(self._memory)
+        self._proc: subprocess.Popen | None = None
+        self._conn: Connection | None = None
+        self._read_index = 0
+        self._periods = np.zeros(1024)
+        self._n_periods = 0
+        self.max_samples = 1_000_000
+        self.lost = 0
+        """History rows overwritten before the parent read them (the parent stalled for > 13 s)."""
+        self.stopped = False
+        self._last: JointState | None = None
+
+    # ---- life cycle ----
+    def start(self) -> ControlProcess:
+        """Start the child and wait until its backend runs; a failure there is raised here.
+
+        The child is a fresh interpreter (never a fork of a process running OpenCV's and the viewer's threads) that
+        imports only this module: the caller's script is not re-run, so no ``if __name__ == "__main__"`` guard is
+        needed. It inherits the shared memory and one end of a socket pair.
+        """
+        mine, theirs = socket.socketpair()
+        fds = (theirs.fileno(), self._memory_fd)
+        code = "from dime_cli.control.process import child_main; child_main()"
+        self._proc = subprocess.Popen([sys.executable, "-c", code, *map(str, fds)], pass_fds=fds)
+        theirs.close()
+        self._conn = Connection(mine.detach())
+        self._conn.send((self.spec, self.layout))
+        deadline = time.monotonic() + self.spec.start_timeout
+        while True:
+            if self._conn.poll(0.05):
+                kind, payload = self._recv()
+                if kind == "ready":
+                    return self
+                self.stop()
+                raise payload
+            if self._proc.poll() is not None:
+                self.stop()
+                raise DimeError(f"the control process exited during start-up (exit code {self._proc.returncode})")
+            if time.monotonic() > deadline:
+                self.stop()
+                raise DimeError(f"the control process did not start within {self.spec.start_timeout:g} s")
+
+    def _recv(self) -> tuple[str, Any]:
+        try:
+            return self._conn.recv()
+        except (EOFError, OSError):
+            code = self._proc.wait(2.0) if self._proc is not None else None
+            return "error", DimeError(f"the control process died (exit code {code}); the hand is stopped")
+
+    @property
+    def pid(self) -> int | None:
+        """The control process's pid (None before start)."""
+        return self._proc.pid if self._proc is not None else None
+
+    def alive(self) -> bool:
+        return self._proc is not None and self._proc.poll() is None
+
+    def stop(self, timeout: float = 3.0) -> None:
+        """Ask the child to stop the hand and exit; wait, then kill it if it does not. Idempotent."""
+        if self.stopped:
+            return
+        self.stopped = True
+        if self.alive():
+            try:
+                self._conn.send(("stop", None))
+                self._proc.wait(timeout)
+            except (OSError, ValueError, subprocess.TimeoutExpired):
+                self._proc.kill()
+                self._proc.wait(2.0)
+        if self._conn is not None:
+            self._conn.close()
+
+    def check(self) -> None:
+        """Raise what stopped the child's loop (a safety stop, a bus error), if it stopped."""
+        if self.stopped:
+            return
+        if self._conn.poll():
+            kind, payload = self._recv()
+            if kind == "error":
+                self.stop()
+                raise payload
+        if not self.alive():
+            self.stop()
+            raise DimeError(f"the control process died (exit code {self._proc.returncode}); the hand is stopped")
+
+    # ---- commands ----
+    def set_goal(self, q: np.ndarray) -> None:
+        """New joint goal (rad, command order); the child applies it at its next step."""
+        v = self._v
+        v["goal"][:] = q
+        v["header"][_GOAL_SEQ] += 1.0
+
+    def reset(self, seed: int | None, q0: np.ndarray, timeout: float = 5.0) -> None:
+        """Reset the child's scene (seeded, as the parent resets its mirror) and hold ``q0``; waits until done."""
+        # Steps before the reset belong to no episode: the history starts again at the child's reset.
+        self._read_index = self._request(("reset", (seed, np.asarray(q0, dtype=float))), "reset", timeout)
+
+    def _request(self, message: tuple[str, Any], reply: str, timeout: float) -> Any:
+        self._conn.send(message)
+        if not self._conn.poll(timeout):
+            raise DimeError(f"the control process did not answer '{message[0]}' within {timeout:g} s")
+        kind, payload = self._recv()
+        if kind == "error":
+            self.stop()
+            raise payload
+        if kind != reply:
+            raise RuntimeError(f"control process answered {kind!r} to {message[0]!r}")
+        return payload
+
+    # ---- reading ----
+    def _consistent(self, key: str) -> np.ndarray:
+        header, view = self._v["header"], self._v[key]
+        while True:
+            seq = header[_STATE_SEQ]
+            copy = view.copy()
+            if seq % 2 == 0 and header[_STATE_SEQ] == seq:
+                return copy
+
+    def read(self) -> JointState:
+        """The latest joint state the child measured."""
+        return _unrow(self._consistent("state"), self.layout.n)[1]
+
+    def sync(self, data: mujoco.MjData, model: mujoco.MjModel) -> float:
+        """Copy the child's simulation state (time, qpos, qvel) into ``data`` and recompute it; returns the time."""
+        lay, sim = self.layout, self._consistent("sim")
+        data.time = sim[0]
+        data.qpos[:] = sim[1:1 + lay.nq]
+        data.qvel[:] = sim[1 + lay.nq:]
+        mujoco.mj_forward(model, data)
+        return float(sim[0])
+
+    def drain(self) -> list[JointState]:
+        """The joint states of every step since the last call, oldest first (their periods are kept too)."""
+        header, ring, lay = self._v["header"], self._v["ring"], self.layout
+        written = int(header[_WRITTEN])
+        start = self._read_index
+        if written - start > lay.history - 16:  # the child is overwriting what we have not read
+            self.lost += written - start - (lay.history - 16)
+            start = written - (lay.history - 16)
+        idx = np.arange(start, written) % lay.history
+        rows = ring[idx].copy()
+        self._read_index = written
+        out = []
+        for row in rows:
+            period, state = _unrow(row, lay.n)
+            if period > 0:
+                self._add_period(period)
+            out.append(state)
+        return out
+
+    def _add_period(self, period: float) -> None:
+        if self._n_periods >= self.max_samples:
+            return
+        if self._n_periods == self._periods.size:
+            self._periods = np.concatenate((self._periods, np.zeros(self._periods.size)))
+        self._periods[self._n_periods] = period
+        self._n_periods += 1
+
+    def periods(self) -> np.ndarray:
+        """Wall-clock control periods (s) of the steps drained so far."""
+        return self._periods[:self._n_periods].copy()
+
+    @property
+    def steps(self) -> int:
+        return int(self._v["header"][_STEPS])
+
+    def status(self) -> dict[str, Any] | None:
+        """The backend's own status (the CAN hand's bus counters), refreshed by the child ~10 times a second."""
+        header = self._v["header"]
+        for _ in range(100):
+            seq = header[_STATUS_SEQ]
+            n = int(header[_STATUS_LEN])
+            text = self._v["text"][:n].tobytes()
+            if seq % 2 == 0 and header[_STATUS_SEQ] == seq:
+                return json.loads(text) if n else None
+        return None
+
+
+# ---------------------------------------------------------------- the child
+
+
+def child_main() -> None:
+    """The control process's entry point: ``python -c "...child_main()" CONN_FD MEMORY_FD``."""
+    conn = Connection(int(sys.argv[1]))
+    spec, layout = conn.recv()
+    memory = mmap.mmap(int(sys.argv[2]), layout.nbytes)
+    try:
+        loop = _ChildLoop(spec, layout, memory)
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent, which raises it
+        conn.send(("error", _portable(exc)))
+        return
+    try:
+        conn.send(("ready", None))
+        loop.run(conn)
+    except BaseException as exc:  # noqa: BLE001 - the hand is stopped in run(); tell the parent why
+        try:
+            conn.send(("error", _portable(exc)))
+        except OSError:
+            pass
+
+
+def _portable(exc: BaseException) -> BaseException:
+    """The exception itself if it survives pickling, else a DimeError with its message."""
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:  # noqa: BLE001
+        return DimeError(f"control process: {type(exc).__name__}: {exc}")
+
+
+class _ChildLoop:
+    """Runs in the child: builds the backend and controller, then steps them until told to stop."""
+
+    def __init__(self, spec: LoopSpec, layout: _Layout, memory: mmap.mmap) -> None:
+        from dime_cli.control.clock import realtime_thread
+        from dime_cli.control.controller import HandController
+        from dime_cli.hand import load_hand
+
+        self.spec, self.layout = spec, layout
+        self.v = layout.views(memory)
+        self.desc = load_hand(spec.hand)
+        self.controller = HandController(self.desc, spec.controller)
+        self.task = None
+        self.sim = None
+        if spec.backend == "mujoco":
+            from dime_cli.control.mujoco_backend import MujocoBackend
+            from dime_cli.hand.model import compile_spec, scene_spec
+
+            if spec.task:
+                from dime_cli.tasks import make_task
+
+                self.task = make_task(spec.task)
+                model = self.task.build(self.desc)
+            else:
+                model = compile_spec(scene_spec(self.desc))
+            if (model.nq, model.nv) != (layout.nq, layout.nv):
+                raise RuntimeError(f"control process scene has nq={model.nq} nv={model.nv}, the parent's "
+                                   f"{layout.nq} / {layout.nv}")
+            self.sim = MujocoBackend(self.desc, model)
+            self.backend = self.sim
+        elif spec.backend == "can":
+            from dime_cli.can import open_can_backend
+            from dime_cli.can.backend import CanConfig
+
+            self.backend = open_can_backend(spec.can_interface, spec.can_channel, self.desc, dry_run=spec.dry_run,
+                                            config=CanConfig(rt_priority=spec.rt_priority))
+            # The target watchdog: no new goal for a while (a lost camera) -> hold where the hand is.
+            self.backend.on_target_timeout = lambda state: self.controller.set_joint_targets(state.q)
+        else:
+            raise DimeError(f"--backend must be 'mujoco' or 'can', got {spec.backend!r}")
+        self.realtime = realtime_thread(spec.rt_priority) if spec.backend == "mujoco" else False
+        self.goal_seq = 0.0
+        self.controller.set_joint_targets(self.backend.read().q)
+        self._publish(0.0, self.backend.read(), history=False)
+
+    def _reset(self, seed: int | None, q0: np.ndarray) -> None:
+        if self.task is not None:
+            self.task.reset(self.sim.data, seed=seed)
+        elif self.sim is not None:
+            self.sim.set_joint_positions(q0)
+        self.controller.reset()
+        self.controller.set_joint_targets(q0)
+        self.goal_seq = self.v["header"][_GOAL_SEQ]  # a goal written before the reset is stale
+        self._publish(0.0, self.backend.read(), history=False)
+
+    def _write_sim(self) -> None:
+        if self.sim is not None:
+            d, nq, sim = self.sim.data, self.layout.nq, self.v["sim"]
+            sim[0] = d.time
+            sim[1:1 + nq] = d.qpos
+            sim[1 + nq:] = d.qvel
+
+    def _publish(self, period: float, state: JointState, history: bool = True) -> None:
+        """The latest state and the simulation state under the sequence lock; the step's row into the history."""
+        v, lay = self.v, self.layout
+        header = v["header"]
+        row = _row(period, state)
+        header[_STATE_SEQ] += 1.0  # odd: being written
+        v["state"][:] = row
+        self._write_sim()
+        header[_STATE_SEQ] += 1.0
+        if history:
+            written = int(header[_WRITTEN])
+            v["ring"][written % lay.history] = row
+            header[_WRITTEN] = written + 1
+
+    def _publish_status(self) -> None:
+        status = getattr(self.backend, "status", None)
+        payload = json.dumps(status(), default=str).encode() if callable(status) else b""
+        payload = payload[:STATUS_BYTES]
+        header = self.v["header"]
+        header[_STATUS_SEQ] += 1.0
+        self.v["text"][:len(payload)] = np.frombuffer(payload, dtype=np.uint8)
+        header[_STATUS_LEN] = len(payload)
+        header[_STATUS_SEQ] += 1.0
+
+    def _take_goal(self) -> None:
+        header = self.v["header"]
+        seq = header[_GOAL_SEQ]
+        if seq != self.goal_seq:
+            goal = self.v["goal"].copy()
+            if header[_GOAL_SEQ] == seq:  # not overwritten while copied (else: next step)
+                self.goal_seq = seq
+                self.controller.set_joint_targets(goal)
+                feed = getattr(self.backend, "feed_target", None)
+                if feed is not None:
+                    feed()
+
+    def run(self, conn: Connection) -> None:
+        """Step until the parent says stop or goes away (its end of the socket closes); the hand stops either way."""
+        from dime_cli.control.clock import PeriodicClock
+
+        clock = PeriodicClock(self.backend.period, self.spec.spin) if self.sim is not None else None
+        header = self.v["header"]
+        last = None
+        self._publish_status()
+        try:
+            while True:
+                if conn.poll():
+                    try:
+                        kind, payload = conn.recv()
+                    except (EOFError, OSError):  # the parent died: stop the hand, leave
+                        break
+                    if kind == "stop":
+                        break
+                    if kind == "reset":
+                        self._reset(*payload)
+                        last = None
+                        conn.send(("reset", int(header[_WRITTEN])))
+                self._take_goal()
+                state = self.controller.step(self.backend)  # the simulated hand steps; the CAN hand paces itself
+                if clock is not None:
+                    clock.wait()
+                tick = time.perf_counter()
+                self._publish(tick - last if last is not None else 0.0, state)
+                last = tick
+                steps = int(header[_STEPS]) + 1
+                header[_STEPS] = steps
+                if clock is not None:
+                    header[_OVERRUNS] = clock.overruns
+                if steps % 30 == 0:
+                    self._publish_status()
+        finally:
+            self.backend.stop()

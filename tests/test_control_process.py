@@ -1,0 +1,136 @@
+"""The control process: real physics in a child process, goals in and states out through shared memory."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+
+import mujoco
+import numpy as np
+import pytest
+
+from dime_cli.control.process import ControlProcess, LoopSpec
+from dime_cli.errors import DimeError
+from dime_cli.hand.model import compile_spec, scene_spec
+from dime_cli.tasks import make_task
+from dime_cli.teleop.session import TeleopConfig, TeleopSession
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # A zombie (exited, not yet reaped by its parent) counts as gone.
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().split(")")[-1].split()[0] != "Z"
+
+
+@pytest.fixture()
+def hand_loop(hand):
+    model = compile_spec(scene_spec(hand))
+    loop = ControlProcess(LoopSpec(hand="allegro_right"), hand.n_joints, model.nq, model.nv).start()
+    yield loop, model
+    loop.stop()
+
+
+def test_goal_moves_the_simulated_hand_and_every_step_reaches_the_parent(hand, hand_loop) -> None:
+    loop, model = hand_loop
+    loop.reset(None, hand.home)
+    goal = hand.home.copy()
+    goal[[1, 5, 9]] += 0.4  # index, middle and ring knuckles curl, well inside their range
+    loop.set_goal(goal)
+    time.sleep(1.2)
+    state = loop.read()
+    assert np.abs(state.q[[1, 5, 9]] - goal[[1, 5, 9]]).max() < 0.05
+    states = loop.drain()
+    assert len(states) >= 300  # 1.2 s at 300 Hz, less start-up
+    stamps = np.array([s.stamp for s in states])
+    np.testing.assert_allclose(np.diff(stamps), 1 / 300, rtol=1e-6)  # no step lost, none twice
+    assert len(loop.drain()) < 5  # drained means drained: only the steps since
+    periods = loop.periods()
+    assert np.median(periods) == pytest.approx(1 / 300, rel=0.05)
+    data = mujoco.MjData(model)
+    t = loop.sync(data, model)
+    assert t >= stamps[-1]
+    np.testing.assert_allclose(data.qpos[[1, 5, 9]], state.q[[1, 5, 9]], atol=0.02)
+
+
+def test_reset_puts_the_child_scene_where_a_local_reset_puts_it(hand) -> None:
+    task = make_task("rotate")
+    model = task.build(hand)
+    loop = ControlProcess(LoopSpec(task="rotate"), hand.n_joints, model.nq, model.nv).start()
+    try:
+        time.sleep(0.3)
+        loop.reset(7, task.posture())
+        mirror, local = mujoco.MjData(model), mujoco.MjData(model)
+        t = loop.sync(mirror, model)
+        task.reset(local, seed=7)
+        assert t < 0.05  # the child goes on stepping from the reset: a few periods have passed
+        np.testing.assert_allclose(mirror.qpos, local.qpos, atol=1e-3)
+        loop.reset(8, task.posture())
+        loop.sync(mirror, model)
+        assert not np.allclose(mirror.qpos, local.qpos, atol=1e-3)  # another seed, another object pose
+    finally:
+        loop.stop()
+
+
+def test_a_bad_spec_fails_at_start_with_the_childs_message(hand) -> None:
+    loop = ControlProcess(LoopSpec(hand="no_such_hand.toml"), hand.n_joints)
+    with pytest.raises(DimeError, match="no_such_hand"):
+        loop.start()
+    assert not loop.alive()
+
+
+def test_a_killed_child_is_reported_by_check(hand_loop) -> None:
+    loop, _ = hand_loop
+    os.kill(loop.pid, signal.SIGKILL)
+    time.sleep(0.3)
+    with pytest.raises(DimeError, match="died"):
+        loop.check()
+
+
+def test_the_child_stops_when_its_parent_dies(tmp_path) -> None:
+    script = textwrap.dedent("""
+        import time
+        from dime_cli.control.process import ControlProcess, LoopSpec
+        from dime_cli.hand import load_hand
+        from dime_cli.hand.model import compile_spec, scene_spec
+        hand = load_hand("allegro_right")
+        model = compile_spec(scene_spec(hand))
+        loop = ControlProcess(LoopSpec(), hand.n_joints, model.nq, model.nv).start()
+        print(loop.pid, flush=True)
+        time.sleep(60)
+    """)
+    parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    child = int(parent.stdout.readline())
+    assert _alive(child)
+    parent.kill()
+    parent.wait()
+    deadline = time.monotonic() + 5.0
+    while _alive(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(child)
+
+
+def test_teleop_on_the_emulated_can_hand_runs_its_bus_in_the_control_process() -> None:
+    config = TeleopConfig(source="demo", task=None, backend="can", can_interface="virtual", headless=True,
+                          duration=0.8)
+    with TeleopSession(config) as session:
+        assert isinstance(session.backend, ControlProcess)
+        seen: list = []
+        session.state_hooks.append(seen.append)
+        session.run()
+        bus = session.status.extra.get("bus", "")
+        periods = session.control_periods()
+        threads = {t.name for t in threading.enumerate()}
+    assert "virtual" in bus and "STOPPED" not in bus
+    assert not any(name.startswith("dime-can") for name in threads)  # bus, receiver and emulator live in the child
+    assert periods.size > 150 and len(seen) == periods.size + 1  # every step, and a period between each two
+    q = np.array([s.q for s in seen])
+    assert np.ptp(q, axis=0).max() > 0.05  # the demo hand moved the emulated one
