@@ -80,6 +80,32 @@ def test_reset_puts_the_child_scene_where_a_local_reset_puts_it(hand) -> None:
         loop.stop()
 
 
+def test_real_time_priority_is_taken_where_permitted(hand) -> None:
+    model = compile_spec(scene_spec(hand))
+    loop = ControlProcess(LoopSpec(rt_priority=5), hand.n_joints, model.nq, model.nv).start()
+    try:
+        time.sleep(0.3)
+        policy = os.sched_getscheduler(loop.pid)
+        permitted = _fifo_permitted()
+        assert (policy == os.SCHED_FIFO) == permitted
+        assert loop.priority == (5 if permitted else 0)  # what the status panel shows
+    finally:
+        loop.stop()
+
+
+def _fifo_permitted() -> bool:
+    """Whether this machine lets us give a process SCHED_FIFO priority 5 (tried on a throwaway process)."""
+    probe = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(5)"])
+    try:
+        os.sched_setscheduler(probe.pid, os.SCHED_FIFO, os.sched_param(5))
+        return True
+    except PermissionError:
+        return False
+    finally:
+        probe.kill()
+        probe.wait()
+
+
 def test_a_bad_spec_fails_at_start_with_the_childs_message(hand) -> None:
     loop = ControlProcess(LoopSpec(hand="no_such_hand.toml"), hand.n_joints)
     with pytest.raises(DimeError, match="no_such_hand"):
@@ -130,6 +156,7 @@ def test_teleop_on_the_emulated_can_hand_runs_its_bus_in_the_control_process() -
         periods = session.control_periods()
         threads = {t.name for t in threading.enumerate()}
     assert "virtual" in bus and "STOPPED" not in bus
+    assert "process" in session.status.extra["control"]
     assert not any(name.startswith("dime-can") for name in threads)  # bus, receiver and emulator live in the child
     assert periods.size > 150 and len(seen) == periods.size + 1  # every step, and a period between each two
     q = np.array([s.q for s in seen])

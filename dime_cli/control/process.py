@@ -45,7 +45,7 @@ STATUS_BYTES = 8192
 """Room for the backend's status (JSON) and for an error message."""
 
 # The header's slots (float64).
-_STATE_SEQ, _GOAL_SEQ, _STEPS, _WRITTEN, _STATUS_SEQ, _STATUS_LEN, _OVERRUNS, _HEADER = range(8)
+_STATE_SEQ, _GOAL_SEQ, _STEPS, _WRITTEN, _STATUS_SEQ, _STATUS_LEN, _OVERRUNS, _PRIORITY, _HEADER = range(9)
 
 
 @dataclass(frozen=True)
@@ -299,7 +299,18 @@ class ControlProcess:
 
     @property
     def steps(self) -> int:
+        """Control steps the child has run."""
         return int(self._v["header"][_STEPS])
+
+    @property
+    def overruns(self) -> int:
+        """Simulated hand: periods that ended more than a whole period late."""
+        return int(self._v["header"][_OVERRUNS])
+
+    @property
+    def priority(self) -> int:
+        """The child's SCHED_FIFO priority, 0 when it runs at normal priority (asked for none, or not permitted)."""
+        return int(self._v["header"][_PRIORITY])
 
     def status(self) -> dict[str, Any] | None:
         """The backend's own status (the CAN hand's bus counters), refreshed by the child ~10 times a second."""
@@ -422,6 +433,8 @@ class _ChildLoop:
             header[_WRITTEN] = written + 1
 
     def _publish_status(self) -> None:
+        realtime = self.realtime or getattr(self.backend, "realtime", False)  # the CAN backend switches in wait()
+        self.v["header"][_PRIORITY] = self.spec.rt_priority if realtime else 0
         status = getattr(self.backend, "status", None)
         payload = json.dumps(status(), default=str).encode() if callable(status) else b""
         payload = payload[:STATUS_BYTES]
