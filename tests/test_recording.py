@@ -46,7 +46,7 @@ def test_real_time_recording_gets_every_control_step_from_the_control_process(tm
     for summary in summaries:  # the second episode starts from a fresh reset of the child's scene
         ep = open_episode(summary.path)
         t, q, _, _ = ep.joint_states()
-        assert 290 <= len(t) <= 320 and t[0] < 0.05  # 300 Hz for 1 s, from the reset on
+        assert 290 <= len(t) <= 320 and 0 <= t[0] < 0.05  # 300 Hz for 1 s, from the reset on
         assert np.allclose(np.diff(t), 1 / 300, atol=1e-6)  # not one step lost between the processes
         assert len(list(ep.messages("/object/pose"))) >= 25
 

@@ -227,10 +227,12 @@ class ControlProcess:
         v["goal"][:] = q
         v["header"][_GOAL_SEQ] += 1.0
 
-    def reset(self, seed: int | None, q0: np.ndarray, timeout: float = 5.0) -> None:
-        """Reset the child's scene (seeded, as the parent resets its mirror) and hold ``q0``; waits until done."""
+    def reset(self, seed: int | None, q0: np.ndarray, timeout: float = 5.0) -> float:
+        """Reset the child's scene (seeded, as the parent resets its mirror) and hold ``q0``; waits until done and
+        returns the backend time of the reset."""
         # Steps before the reset belong to no episode: the history starts again at the child's reset.
-        self._read_index = self._request(("reset", (seed, np.asarray(q0, dtype=float))), "reset", timeout)
+        self._read_index, stamp = self._request(("reset", (seed, np.asarray(q0, dtype=float))), "reset", timeout)
+        return stamp
 
     def _request(self, message: tuple[str, Any], reply: str, timeout: float) -> Any:
         self._conn.send(message)
@@ -401,7 +403,7 @@ class _ChildLoop:
         self.controller.set_joint_targets(self.backend.read().q)
         self._publish(0.0, self.backend.read(), history=False)
 
-    def _reset(self, seed: int | None, q0: np.ndarray) -> None:
+    def _reset(self, seed: int | None, q0: np.ndarray) -> float:
         if self.task is not None:
             self.task.reset(self.sim.data, seed=seed)
         elif self.sim is not None:
@@ -409,7 +411,9 @@ class _ChildLoop:
         self.controller.reset()
         self.controller.set_joint_targets(q0)
         self.goal_seq = self.v["header"][_GOAL_SEQ]  # a goal written before the reset is stale
-        self._publish(0.0, self.backend.read(), history=False)
+        state = self.backend.read()
+        self._publish(0.0, state, history=False)
+        return state.stamp
 
     def _write_sim(self) -> None:
         if self.sim is not None:
@@ -474,9 +478,9 @@ class _ChildLoop:
                     if kind == "stop":
                         break
                     if kind == "reset":
-                        self._reset(*payload)
+                        stamp = self._reset(*payload)
                         last = None
-                        conn.send(("reset", int(header[_WRITTEN])))
+                        conn.send(("reset", (int(header[_WRITTEN]), stamp)))
                 self._take_goal()
                 state = self.controller.step(self.backend)  # the simulated hand steps; the CAN hand paces itself
                 if clock is not None:

@@ -54,7 +54,7 @@ class EpisodeLogger:
 
     def __init__(self, session: TeleopSession, recorder: Recorder, config: RecordConfig) -> None:
         self.session, self.recorder, self.config = session, recorder, config
-        self.origin = session.backend.read().stamp
+        self.origin = session.reset_stamp  # episode time 0: the seeded reset it starts from
         self.renderer = Renderer(session.model, *config.robot_image_size, camera="side") \
             if config.robot_image_hz > 0 else None
         self._next_image = 0.0
@@ -112,7 +112,7 @@ def _meta(session: TeleopSession, config: RecordConfig, seed: int) -> EpisodeMet
         calibration_file=profile, backend=tc.backend, hand=session.desc.name,
         joint_names=session.desc.joint_names, camera_hz=getattr(session.source, "fps", 30.0) or 30.0,
         source=tc.source, retargeter=tc.retargeter,
-        clock_origin=session.backend.read().stamp,
+        clock_origin=session.reset_stamp,
     )
 
 

@@ -181,7 +181,10 @@ class TeleopSession:
         return self._loop
 
     def reset(self) -> None:
-        """Reset the scene (seeded) and the controller; the hand starts at the task posture and holds it."""
+        """Reset the scene (seeded) and the controller; the hand starts at the task posture and holds it.
+
+        ``reset_stamp`` becomes the backend time of the reset: time 0 of an episode recorded from it.
+        """
         with self.lock:  # a viewer may be drawing the scene
             if self.task is not None:
                 self.task.reset(self.sim.data, seed=self.config.seed)
@@ -191,8 +194,10 @@ class TeleopSession:
                 q0 = self.desc.home
             self.controller.reset()
             self.controller.set_joint_targets(q0)
-        if self._loop is not None:  # the control process resets its scene the same way
-            self._loop.reset(self.config.seed, q0)
+        if self._loop is not None:  # the control process resets its scene the same way (and goes on stepping)
+            self.reset_stamp = self._loop.reset(self.config.seed, q0)
+        else:
+            self.reset_stamp = self.backend.read().stamp
         self.targets = self.controller.ik.fingertips(q0)
         self.pipeline.reset()
         self.frame_index = 0
