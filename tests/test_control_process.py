@@ -113,11 +113,38 @@ def test_a_bad_spec_fails_at_start_with_the_childs_message(hand) -> None:
     assert not loop.alive()
 
 
+def test_an_error_in_the_childs_loop_is_raised_in_the_parent(hand, hand_loop) -> None:
+    loop, _ = hand_loop
+    goal = hand.home.copy()
+    goal[3] = np.nan  # the controller refuses it, in the child
+    loop.set_goal(goal)
+    deadline = time.monotonic() + 3.0
+    with pytest.raises(ValueError, match="finite"):
+        while time.monotonic() < deadline:
+            loop.check()
+            time.sleep(0.01)
+    assert loop._proc.wait(3.0) == 0 and not loop.alive()
+
+
 def test_a_killed_child_is_reported_by_check(hand_loop) -> None:
     loop, _ = hand_loop
     os.kill(loop.pid, signal.SIGKILL)
     time.sleep(0.3)
     with pytest.raises(DimeError, match="died"):
+        loop.check()
+
+
+def test_sigterm_stops_the_hand_and_ctrl_c_is_left_to_the_parent(hand_loop) -> None:
+    loop, _ = hand_loop
+    os.kill(loop.pid, signal.SIGINT)  # the terminal's Ctrl-C: the parent decides
+    time.sleep(0.2)
+    assert loop.alive()
+    steps = loop.steps
+    time.sleep(0.1)
+    assert loop.steps > steps  # still stepping
+    os.kill(loop.pid, signal.SIGTERM)
+    assert loop._proc.wait(3.0) == 128 + signal.SIGTERM  # unwound through the loop's finally (the hand stopped)
+    with pytest.raises(DimeError, match="terminated"):  # the parent learns why, as a one-line error
         loop.check()
 
 

@@ -23,6 +23,7 @@ import json
 import mmap
 import os
 import pickle
+import signal
 import socket
 import subprocess
 import sys
@@ -200,8 +201,11 @@ class ControlProcess:
         if self.alive():
             try:
                 self._conn.send(("stop", None))
+            except (OSError, ValueError):
+                pass  # its end is closed: it is already on its way out
+            try:
                 self._proc.wait(timeout)
-            except (OSError, ValueError, subprocess.TimeoutExpired):
+            except subprocess.TimeoutExpired:
                 self._proc.kill()
                 self._proc.wait(2.0)
         if self._conn is not None:
@@ -331,6 +335,10 @@ class ControlProcess:
 
 def child_main() -> None:
     """The control process's entry point: ``python -c "...child_main()" CONN_FD MEMORY_FD``."""
+    # Ctrl-C in the terminal reaches the whole process group: the parent decides when the hand stops (it tells us,
+    # or its socket closes). A plain kill still stops the hand: SIGTERM unwinds through run()'s finally.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     conn = Connection(int(sys.argv[1]))
     spec, layout = conn.recv()
     memory = mmap.mmap(int(sys.argv[2]), layout.nbytes)
@@ -347,10 +355,20 @@ def child_main() -> None:
             conn.send(("error", _portable(exc)))
         except OSError:
             pass
+        if isinstance(exc, SystemExit):
+            raise
+
+
+def _exit_on_sigterm(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
 
 
 def _portable(exc: BaseException) -> BaseException:
-    """The exception itself if it survives pickling, else a DimeError with its message."""
+    """The exception itself if it is an ordinary one that survives pickling, else a DimeError saying what it was."""
+    if isinstance(exc, SystemExit):
+        return DimeError(f"the control process was terminated (exit {exc.code}); the hand is stopped")
+    if not isinstance(exc, Exception):
+        return DimeError(f"the control process stopped: {type(exc).__name__}; the hand is stopped")
     try:
         pickle.loads(pickle.dumps(exc))
         return exc

@@ -137,8 +137,12 @@ class TeleopSession:
         auto = config.is_live() or config.backend == "can" or not config.headless
         self.realtime = config.realtime if config.realtime is not None else auto
         self._loop: ControlProcess | None = None
-        self.backend: HandBackend | ControlProcess = self._start_control_process() if self.realtime \
-            else self._make_backend()
+        try:
+            self.backend: HandBackend | ControlProcess = self._start_control_process() if self.realtime \
+                else self._make_backend()
+        except BaseException:
+            self.source.close()
+            raise
         self.backend_is_sim = config.backend == "mujoco"
         self.timer = StageTimer()
         self.status = LoopStatus(task=config.task or "", backend=config.backend)
