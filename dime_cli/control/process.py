@@ -252,12 +252,18 @@ class ControlProcess:
 
     # ---- reading ----
     def _consistent(self, key: str) -> np.ndarray:
+        """A copy of ``key`` not torn by a concurrent write (the child writes it in microseconds)."""
         header, view = self._v["header"], self._v[key]
-        while True:
+        for attempt in range(1_000_000):
             seq = header[_STATE_SEQ]
             copy = view.copy()
             if seq % 2 == 0 and header[_STATE_SEQ] == seq:
                 return copy
+            if attempt % 1000 == 999:
+                time.sleep(1e-4)
+                if not self.alive():  # it died half-way through a write: nothing consistent will come
+                    break
+        raise DimeError("the control process stopped publishing its state; the hand is stopped")
 
     def read(self) -> JointState:
         """The latest joint state the child measured."""

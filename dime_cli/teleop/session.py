@@ -314,7 +314,8 @@ class TeleopSession:
                               + (f"  STOPPED: {b['stop_reason']}" if b["stop_reason"] else ""))
         if self._loop is not None:
             priority = f"SCHED_FIFO {self._loop.priority}" if self._loop.priority else "normal priority"
-            s.extra["control"] = f"process {self._loop.pid}, {priority}, overruns {self._loop.overruns}"
+            lost = f", {self._loop.lost} steps not recorded" if self._loop.lost else ""
+            s.extra["control"] = f"process {self._loop.pid}, {priority}, overruns {self._loop.overruns}{lost}"
         if not self.realtime:  # lockstep: every period is exactly one backend period of simulated time
             s.control_hz, s.control_p99_ms = 1.0 / self.backend.period, self.backend.period * 1e3
         elif periods.size > 10:
