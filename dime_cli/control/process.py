@@ -146,7 +146,6 @@ class ControlProcess:
         self.lost = 0
         """History rows overwritten before the parent read them (the parent stalled for > 13 s)."""
         self.stopped = False
-        self._last: JointState | None = None
 
     # ---- life cycle ----
     def start(self) -> ControlProcess:
@@ -161,6 +160,7 @@ class ControlProcess:
         code = "from dime_cli.control.process import child_main; child_main()"
         self._proc = subprocess.Popen([sys.executable, "-c", code, *map(str, fds)], pass_fds=fds)
         theirs.close()
+        os.close(self._memory_fd)  # our mapping stays; the child has its own descriptor
         self._conn = Connection(mine.detach())
         self._conn.send((self.spec, self.layout))
         deadline = time.monotonic() + self.spec.start_timeout
@@ -182,7 +182,7 @@ class ControlProcess:
         try:
             return self._conn.recv()
         except (EOFError, OSError):
-            code = self._proc.wait(2.0) if self._proc is not None else None
+            code = self._proc.poll() if self._proc is not None else None
             return "error", DimeError(f"the control process died (exit code {code}); the hand is stopped")
 
     @property
@@ -191,6 +191,7 @@ class ControlProcess:
         return self._proc.pid if self._proc is not None else None
 
     def alive(self) -> bool:
+        """Whether the child is running."""
         return self._proc is not None and self._proc.poll() is None
 
     def stop(self, timeout: float = 3.0) -> None:
