@@ -74,6 +74,16 @@ def test_counts_rates_and_metadata_round_trip(episode):
     assert att.data == (episode.parent / "operator.toml").read_bytes()
 
 
+@pytest.mark.parametrize(("tf_hz", "expected"), [(30.0, 60), (5.0, 10), (0.0, 0)])
+def test_tf_rate_is_a_writer_setting(tmp_path, tf_hz, expected):
+    # 2 s of 30 Hz fingertips, targets and object poses: /tf at most tf_hz of them (none at 0), nothing else changes
+    w = record_synthetic(tmp_path / "x.mcap", seconds=2.0, config=WriterConfig(min_free_bytes=0, tf_hz=tf_hz))
+    ep = open_episode(w.close({"status": "success"}).path)
+    assert ep.counts.get(S.TF, 0) == expected and ep.counts[S.TIPS] == 60
+    with pytest.raises(DimeError, match="tf_hz"):
+        WriterConfig(tf_hz=-1.0)
+
+
 def test_joint_states_keep_every_control_sample_with_its_timestamp(episode):
     t, q, dq, tau = open_episode(episode).joint_states()
     np.testing.assert_allclose(t, np.arange(1200) / 300, atol=1e-9)

@@ -51,6 +51,22 @@ def test_benchmark_writes_table_csv_png(tmp_path: Path) -> None:
     assert (tmp_path / "table.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_record_scripted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from dime_cli.episodes import schema as S
+    from dime_cli.episodes.reader import Episode
+
+    assert main(["record", "--operator", "scripted", "--task", "flip", "--count", "1", "--seed", "4",
+                 "--robot-image-size", "32", "--joint-state-hz", "5", "--state-hz", "5", "--tf-hz", "0",
+                 "--after-success", "0.4", "--out", str(tmp_path)]) == 0
+    assert "1/1 successful" in capsys.readouterr().out
+    (path,) = tmp_path.glob("flip-*.mcap")
+    ep = Episode(path)
+    assert ep.success and ep.meta["operator"] == "scripted" and ep.counts.get(S.TF, 0) == 0
+    assert float(ep.outcome["duration_s"]) >= float(ep.outcome["success_time_s"]) + 0.4 - 1e-6
+    assert main(["record", "--task", "flip", "--source", "demo", "--tf-hz", "5", "--out", str(tmp_path)]) == 2
+    assert "--tf-hz applies to --operator scripted only" in capsys.readouterr().err
+
+
 def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["train", "knn", "--data", str(DATA_DIR / "flip"), "--out", str(tmp_path / "x.npz")]) == 2
     assert "unknown method 'knn'" in capsys.readouterr().err

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from dime_cli.episodes import schema as S
 from dime_cli.episodes.reader import Episode
 from dime_cli.errors import ConfigError, DimeError
 from dime_cli.learn.dataset import load_demonstrations
@@ -20,6 +22,52 @@ from dime_cli.learn.scripted import ScriptedPolicy, gait_defaults
 def test_scripted_operator_succeeds(task: str) -> None:
     result = evaluate(ScriptedPolicy(task, 30.0), task, trials=2, seed=0, action_hz=30.0)
     assert result.successes == 2, result.to_dict()
+
+
+def test_spin_gait_survives_5hz_actions_streamed_linearly() -> None:
+    # How the learners act (5 Hz, targets streamed at 30 Hz between actions): the gait's corners lie on the 5 Hz
+    # grid, so 5 Hz samples of it are the same path. (The earlier sweeping gait scored 0/5 here.)
+    result = evaluate(ScriptedPolicy("spin", 5.0), "spin", trials=2, seed=0, action_hz=5.0)
+    assert result.successes == 2, result.to_dict()
+
+
+def _spin_observation(knob_deg: float) -> Observation:
+    tips = np.array([[0.116, -0.054, 0.06], [0.118, 0.0, 0.06], [0.116, 0.054, 0.06], [-0.043, -0.092, 0.106]])
+    a = np.radians(knob_deg)
+    return Observation(np.r_[tips.ravel(), 0.08 + 0.045 * np.cos(a), 0.045 * np.sin(a), 0.115], "spin")
+
+
+def _hub_angle(p: np.ndarray) -> float:
+    return float(np.degrees(np.arctan2(p[1], p[0] - 0.08)) % 360.0)
+
+
+def test_spin_gait_is_straight_between_knots_on_the_5hz_grid() -> None:
+    obs = _spin_observation(30.0)
+    fast, slow = ScriptedPolicy("spin", 30.0), ScriptedPolicy("spin", 5.0)
+    at30 = np.array([fast.act(obs) for _ in range(121)])
+    at5 = np.array([slow.act(obs) for _ in range(21)])
+    np.testing.assert_allclose(at30[::6], at5, atol=1e-12)
+    between = at5[:-1, None] + (at5[1:] - at5[:-1])[:, None] * (np.arange(6) / 6.0)[None, :, None, None]
+    np.testing.assert_allclose(at30[:-1].reshape(20, 6, 4, 3), between, atol=1e-9)
+    assert np.ptp(at5[:, 1, 2]) > 0.03 and np.ptp(at5[:, [0, 2, 3]], axis=0).max() == 0.0  # only the middle moves
+
+
+@pytest.mark.parametrize("knob_deg", [0.0, 40.0, 80.0, 115.0])
+def test_spin_gait_rises_behind_the_peg_it_pushes(knob_deg: float) -> None:
+    defaults = gait_defaults("spin")
+    policy = ScriptedPolicy("spin", 5.0)
+    middle = np.array([policy.act(_spin_observation(knob_deg))[1] for _ in range(12)])
+    high = np.flatnonzero(middle[:, 2] > 0.09)
+    high = high[: np.argmax(np.diff(np.r_[high, 99]) > 1) + 1]  # the first stroke
+    rise = _hub_angle(middle[high[0]])
+    pegs = (knob_deg + np.array([0.0, 120.0, 240.0])) % 360.0
+    ahead = np.min((pegs - rise) % 360.0)  # the first peg counter-clockwise of the rise point
+    assert ahead == pytest.approx(defaults["behind_deg"], abs=1e-6)
+    assert defaults["rise_from_deg"] <= rise < defaults["rise_from_deg"] + 120.0
+    angles = [_hub_angle(p) for p in middle[high]]
+    assert np.all(np.diff(angles) > 0) and angles[-1] == pytest.approx(defaults["end_deg"])  # pushes on to the end
+    assert np.all(np.diff(angles) <= defaults["push_step_deg"] + 1e-9)
+    assert middle[high[-1] + 1, 2] < 0.07  # then drops back under the pegs
 
 
 def test_scripted_rotate_turns_the_cube() -> None:
@@ -44,13 +92,38 @@ def test_record_scripted_writes_episodes_the_learners_read(tmp_path: Path) -> No
     np.testing.assert_allclose(demo.states[: len(tr)], tr.states)
 
 
+def test_record_scripted_past_the_success_and_lean(tmp_path: Path) -> None:
+    base = ScriptedRecordConfig(joint_state_hz=30, robot_image_size=32)
+    (full,) = record_scripted("spin", 1, tmp_path / "full", seed=3, config=base)
+    (lean,) = record_scripted("spin", 1, tmp_path / "lean", seed=3,
+                              config=replace(base, state_hz=5, tf_hz=0, joint_state_hz=5))
+    (after,) = record_scripted("spin", 1, tmp_path / "after", seed=3, config=replace(base, after_success_s=1.0))
+    a, b, c = Episode(full.path), Episode(lean.path), Episode(after.path)
+    # fingertips, object and status at 5 Hz, no /tf: the 5 Hz transitions the learners read do not change
+    ta, tb = a.transitions(), b.transitions()
+    np.testing.assert_array_equal(ta.states, tb.states)
+    np.testing.assert_array_equal(ta.actions, tb.actions)
+    assert b.counts.get(S.TF, 0) == 0 < a.counts[S.TF] and b.counts[S.TIPS] * 4 < a.counts[S.TIPS]
+    assert b.counts[S.JOINT_STATES] * 4 < a.counts[S.JOINT_STATES] and b.path.stat().st_size < a.path.stat().st_size
+    # carrying on for 1 s after the success: the same start, then the transitions that follow the success
+    success_at = float(c.outcome["success_time_s"])
+    assert c.success and float(c.outcome["duration_s"]) >= success_at + 1.0 - 1e-6
+    assert success_at == pytest.approx(float(a.outcome["duration_s"]), abs=0.04)
+    tc = c.transitions(raw=True)
+    n = len(a.transitions(raw=True).states) - 1
+    assert len(tc.states) >= n + 5
+    np.testing.assert_array_equal(tc.states[:n], a.transitions(raw=True).states[:n])
+
+
 def test_scripted_policy_file_and_errors(tmp_path: Path) -> None:
-    policy = ScriptedPolicy("spin", 30.0, {"period": 2.0})
+    policy = ScriptedPolicy("spin", 30.0, {"push_step_deg": 30.0})
     policy.save(tmp_path / "s.npz")
     loaded = load_policy(tmp_path / "s.npz")
-    assert isinstance(loaded, ScriptedPolicy) and loaded.params == {"period": 2.0}
+    assert isinstance(loaded, ScriptedPolicy) and loaded.params == {"push_step_deg": 30.0}
     with pytest.raises(DimeError, match="trained for task 'spin' and refuses observations of task 'rotate'"):
         loaded.act(Observation(np.zeros(15), "rotate"))
     with pytest.raises(ConfigError, match="no scripted operator for task 'juggle'"):
         ScriptedPolicy("juggle")
     assert gait_defaults("rotate")["period"] == 1.6
+    with pytest.raises(ConfigError, match="SpinGait has no parameter 'period'"):
+        ScriptedPolicy("spin", 30.0, {"period": 2.0}).act(_spin_observation(0.0))

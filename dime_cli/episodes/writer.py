@@ -42,12 +42,11 @@ from dime_cli.episodes.transitions import TransitionSample, TransitionSampler
 from dime_cli.errors import DimeError
 
 _STOP, _DISCARD = object(), object()
-_TF_PERIOD_NS = 1_000_000_000 // 30
 
 
 @dataclass
 class WriterConfig:
-    """How episodes are written (none of it changes what the file contains)."""
+    """How episodes are written (none of it but ``tf_hz`` changes what the file contains)."""
 
     compression: str = "zstd"
     """Chunk compression: zstd, lz4 or none (both codecs come with the ``mcap`` package)."""
@@ -65,6 +64,13 @@ class WriterConfig:
     """Refuse to start an episode with less free space than this; 0 disables the check."""
     yield_gil: bool = True
     """Release the GIL after every message, so the control loop's thread gets it back within ~50 us."""
+    tf_hz: float = 30.0
+    """Most ``/tf`` messages per second (Foxglove's 3-D panel; no learner reads them); 0 writes none. Lowering it
+    shrinks a file: at 30 Hz they are about a sixth of a scripted episode's compressed size."""
+
+    def __post_init__(self) -> None:
+        if self.tf_hz < 0:
+            raise DimeError(f"tf_hz: expected >= 0 messages per second, got {self.tf_hz}")
 
 
 class EpisodeWriter(Recorder):
@@ -106,6 +112,8 @@ class EpisodeWriter(Recorder):
         self._schemas: dict[str, int] = {}
         self._camera_size: tuple[int, int] | None = None
         self._last_tf = -(1 << 62)
+        # 1 ms of slack, so that frames logged exactly at the rate are not skipped for a nanosecond of rounding
+        self._tf_period_ns = max(1, round(1e9 / c.tf_hz) - 1_000_000) if c.tf_hz > 0 else 0
         self._good_offset = 0
         self._chunk_bytes = 0
         try:
@@ -253,7 +261,8 @@ class EpisodeWriter(Recorder):
         else:
             raise DimeError(f"unknown episode topic '{topic}'")
         self._write(topic, ns, msg)
-        if topic in (S.TIPS, S.TARGETS, S.OBJECT) and ns - self._last_tf >= _TF_PERIOD_NS:
+        tf_due = self._tf_period_ns and ns - self._last_tf >= self._tf_period_ns
+        if tf_due and topic in (S.TIPS, S.TARGETS, S.OBJECT):
             self._last_tf = ns
             tips = None if sampler.tips is None else sampler.tips.reshape(4, 3)
             targets = None if sampler.targets is None else sampler.targets.reshape(4, 3)

@@ -1,9 +1,10 @@
 """Record scripted demonstrations: the task's scripted operator drives the simulated hand and every stream goes to
 the same :class:`~dime_cli.episodes.writer.EpisodeWriter` a teleoperated episode uses (``operator=scripted``).
 
-Per 30 Hz frame: the fingertip targets, the measured fingertips, the object pose and the task status; per control
-period (or at ``joint_state_hz``): the joint state; at ``robot_image_hz``: the robot image from the ``side`` camera.
-The writer samples the paper's 5 Hz transitions and applies the 2 cm filter itself.
+Per 30 Hz frame: the fingertip targets; per frame (or at ``state_hz``): the measured fingertips, the object pose and
+the task status; per control period (or at ``joint_state_hz``): the joint state; at ``robot_image_hz``: the robot
+image from the ``side`` camera; at ``tf_hz``: ``/tf``. The writer samples the paper's 5 Hz transitions and applies
+the 2 cm filter itself.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import cv2
 import numpy as np
 
 from dime_cli.episodes.recorder import EpisodeMeta, EpisodeSummary, encode_jpeg, episode_path
-from dime_cli.episodes.writer import EpisodeWriter
+from dime_cli.episodes.writer import EpisodeWriter, WriterConfig
 from dime_cli.learn.rollout import SimConfig, TaskSim
 from dime_cli.learn.scripted import ScriptedPolicy
 
@@ -34,8 +35,23 @@ class ScriptedRecordConfig:
     """Side of the square robot image (pixels), as ``dime record`` renders it."""
     joint_state_hz: float = 300.0
     """Rate of the logged joint states (the control rate; lower it for small bundled sets)."""
+    state_hz: float | None = None
+    """Rate of ``/hand/fingertips``, ``/object/pose`` and ``/task/status`` (None: every frame, ``rate_hz``). A
+    divisor of ``rate_hz`` that is a multiple of the 5 Hz transitions (5, 10, 15, 30) logs the frames the
+    transitions sample, so they do not change; lower it for small bundled sets."""
+    tf_hz: float = 30.0
+    """Rate of the ``/tf`` transforms for Foxglove's 3-D panel (0: none; lower it for small bundled sets)."""
+    flush_interval: float = 2.0
+    """Wall-clock seconds between the writer's chunk flushes (``WriterConfig.flush_interval``, what a kill -9 can
+    lose). The simulation records several times faster than real time, so teleoperation's 0.25 s would cut small
+    chunks that compress a third worse; a lost scripted episode is simply recorded again."""
     max_seconds: float | None = None
     """End an episode after this long (s); None: the task's time limit."""
+    after_success_s: float = 0.0
+    """Go on recording this long after the success (s), the operator carrying on with the gait (a drop or the time
+    limit still ends the episode). A demonstration cut at the success instant ends on a transition whose action
+    repeats its own target; a nearest-neighbour policy that arrives there a little short of the goal copies that
+    "stay" forever. Spin needs it: its strokes are longer than the last few degrees to the goal."""
     successes_only: bool = False
     """Discard unsuccessful episodes and go on (new seeds) until ``count`` successes (at most 3 x count tries)."""
 
@@ -76,7 +92,9 @@ def _record_one(sim: TaskSim, seed: int, out: Path, config: ScriptedRecordConfig
                        calibration="", backend="mujoco", hand=sim.desc.name, joint_names=sim.desc.joint_names,
                        camera_hz=config.rate_hz, source=f"scripted:{sim.task_name}", retargeter="scripted",
                        clock_origin=origin)
-    writer = EpisodeWriter(episode_path(out, sim.task_name), meta)
+    writing = WriterConfig(tf_hz=config.tf_hz, flush_interval=config.flush_interval,
+                           fsync_interval=2 * config.flush_interval)
+    writer = EpisodeWriter(episode_path(out, sim.task_name), meta, writing)
     policy = ScriptedPolicy(sim.task_name, config.rate_hz)
     every = max(1, round(300.0 / config.joint_state_hz))
     count = [0]
@@ -87,21 +105,29 @@ def _record_one(sim: TaskSim, seed: int, out: Path, config: ScriptedRecordConfig
         count[0] += 1
 
     sim.state_hooks.append(on_state)
-    next_image = 0.0
+    next_image = next_state = 0.0
+    state_period = 1.0 / (config.state_hz or config.rate_hz)
     limit = config.max_seconds
+    success_at: float | None = None
     try:
         while True:
             t = sim.backend.read().stamp - origin
-            _log_frame(writer, sim, t)
+            if t >= next_state - 1e-9:
+                next_state = t + state_period
+                _log_frame(writer, sim, t)
             if config.robot_image_hz > 0 and t >= next_image - 1e-9:
                 next_image = t + 1.0 / config.robot_image_hz
                 rgb = sim.render(config.robot_image_size)
                 writer.log_robot_image(t, encode_jpeg(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)))
             targets = policy.act(obs)
             writer.log_targets(t, targets)
-            status = sim.step(targets)
+            status = sim.step(targets, stop_on_done=config.after_success_s <= 0)
             obs = sim.observe()
-            if status.done or (limit is not None and status.time >= limit):
+            if status.success and success_at is None:
+                success_at = status.time
+            carry_on = success_at is not None and status.time < success_at + config.after_success_s - 1e-9
+            ended = status.dropped or status.timed_out or (success_at is not None and not carry_on)
+            if ended or (limit is not None and status.time >= limit):
                 _log_frame(writer, sim, sim.backend.read().stamp - origin)
                 break
     except BaseException:
@@ -109,13 +135,17 @@ def _record_one(sim: TaskSim, seed: int, out: Path, config: ScriptedRecordConfig
         raise
     finally:
         sim.state_hooks.remove(on_state)
-    kind = "success" if status.success else "dropped" if status.dropped else "timeout"
-    if config.successes_only and not status.success:
+    success = success_at is not None
+    kind = "success" if success else "dropped" if status.dropped else "timeout"
+    if config.successes_only and not success:
         writer.discard()
         return None
-    return writer.close({"status": kind, "success": bool(status.success), "dropped": bool(status.dropped),
-                         "duration_s": round(status.time, 3), "reward": status.rewards["total"],
-                         "angle_deg": round(float(np.degrees(status.state.angle)), 2)})
+    outcome = {"status": kind, "success": success, "dropped": bool(status.dropped),
+               "duration_s": round(status.time, 3), "reward": status.rewards["total"],
+               "angle_deg": round(float(np.degrees(status.state.angle)), 2)}
+    if success_at is not None:
+        outcome["success_time_s"] = round(success_at, 3)
+    return writer.close(outcome)
 
 
 def _log_frame(writer: EpisodeWriter, sim: TaskSim, t: float) -> None:

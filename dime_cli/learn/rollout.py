@@ -101,8 +101,9 @@ class TaskSim:
         image = self.render(self.config.image_size) if self.config.image_size else None
         return Observation(self.state(), self.task_name, image)
 
-    def step(self, targets: np.ndarray) -> TaskStatus:
-        """Apply fingertip targets and run the control loop until the next action is due or the episode ends."""
+    def step(self, targets: np.ndarray, stop_on_done: bool = True) -> TaskStatus:
+        """Apply fingertip targets and run the control loop until the next action is due or, with
+        ``stop_on_done``, the episode ends (False: the whole period, as when recording past a success)."""
         targets = np.asarray(targets, dtype=np.float64).reshape(4, 3)
         start = self._last_targets if self._last_targets is not None else targets
         self._last_targets = targets
@@ -117,7 +118,7 @@ class TaskSim:
             for hook in self.state_hooks:
                 hook(state)
             status = self.task.status(self.data)
-            if status.done:
+            if status.done and stop_on_done:
                 break
         self.status = status
         return status

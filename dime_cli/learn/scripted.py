@@ -10,8 +10,10 @@ MCAP episodes as a human, labelled ``operator=scripted``; :class:`ScriptedPolicy
 * **flip**: the three fingers swing up about their knuckles (an arc of constant knuckle-to-tip distance, shortened
   by ``curl``) past vertical, which tips the block over onto the palm, then come back down; a block still far
   from the palm centre gets another swing.
-* **spin**: index, middle and ring fingertips sweep counter-clockwise through the pegs' circle on the reachable
-  (-x) side of the knob, a third of a period apart, and return below the pegs.
+* **spin**: the middle finger pushes the knob's pegs round counter-clockwise, one stroke per peg: from the observed
+  knob angle it picks the peg ahead of its reach, moves under a point 50 degrees behind it, rises, pushes along the
+  pegs' circle to the end of its reach and drops back under the pegs. The path is straight between knots 0.2 s
+  apart, so a policy acting at 5 Hz with linearly streamed targets reproduces it corner for corner.
 * **rotate**: alternating pushes form a counter-clockwise couple on the cube: the ring finger pushes the front face
   near its +y end towards -x, the thumb pushes the back face near its -y end towards +x; the push depths are
   shifted in proportion to the cube's offset from the palm centre so that the cube stays centred.
@@ -23,15 +25,12 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from dime_cli.errors import ConfigError
 from dime_cli.learn.policy import Observation, Policy, read_npz, save_npz
-
-if TYPE_CHECKING:
-    from dime_cli.teleop.session import Operator
 
 
 def _bump(u: float) -> float:
@@ -42,9 +41,14 @@ def _bump(u: float) -> float:
 class Gait(ABC):
     """A task's scripted fingertip trajectory: a function of time and the observation."""
 
-    def __init__(self, home: np.ndarray, object_position: np.ndarray) -> None:
+    def __init__(self, home: np.ndarray, object_position: np.ndarray, **params: Any) -> None:
         self.home = home.copy()
         self.anchor = object_position.copy()
+        fields = getattr(self, "__dataclass_fields__", {})
+        for name, value in params.items():
+            if name not in fields:
+                raise ConfigError(f"{type(self).__name__} has no parameter '{name}' (have: {', '.join(fields)})")
+            setattr(self, name, value)
 
     @abstractmethod
     def targets(self, t: float, obs: Observation) -> np.ndarray:
@@ -75,9 +79,7 @@ class FlipGait(Gait):
     """Palm centre (x, y) in the wrist frame (m)."""
 
     def __init__(self, home: np.ndarray, object_position: np.ndarray, **params: Any) -> None:
-        Gait.__init__(self, home, object_position)
-        for k, v in params.items():
-            setattr(self, k, v)
+        Gait.__init__(self, home, object_position, **params)
         self._cycle = -1
         self._active = True
 
@@ -110,50 +112,72 @@ class FlipGait(Gait):
 
 @dataclass
 class SpinGait(Gait):
-    """Three fingertips sweeping counter-clockwise through the knob's pegs."""
+    """The middle fingertip pushes the knob's pegs counter-clockwise, one stroke per peg, each stroke planned from
+    the observed knob angle; straight segments between knots on the 5 Hz grid."""
 
     hub: tuple[float, float, float] = (0.08, 0.0, 0.115)
     """The knob's hub in the wrist frame (m), a fixed part of the scene."""
     radius: float = 0.045
-    """Radius of the pegs' circle (m)."""
-    sweep_z: float = 0.097
-    """Fingertip height while sweeping (m): at the pegs, under the prongs."""
-    return_z: float = 0.05
-    """Fingertip height on the way back (m): well below the pegs."""
-    span_deg: float = 25.0
-    """Each sweep covers its centre angle +- this (degrees)."""
-    centres_deg: tuple[float, float, float] = (235.0, 180.0, 125.0)
-    """Centre angles of the index, middle and ring sweeps about the hub (degrees, 0 = +x)."""
-    period: float = 1.5
-    """Seconds per sweep cycle."""
-    phases: tuple[float, float, float] = (0.5, 0.6, 0.9)
-    """Ends of the sweep, the descent and the return, as fractions of the cycle (the rest is the ascent)."""
+    """Radius of the pegs' circle (m): the fingertip pushes along it."""
+    low_radius: float = 0.03
+    """Radius (m) of the path back under the pegs: the middle finger reaches every angle of a stroke there at
+    ``low_z``, which it does not on the pegs' circle."""
+    push_z: float = 0.097
+    """Fingertip height while pushing (m): at the pegs, under the prongs."""
+    low_z: float = 0.065
+    """Fingertip height between strokes (m): the pad's top 6 mm under the pegs' lowest points."""
+    step_s: float = 0.2
+    """Time between two knots (s): the paper's 5 Hz transitions, so that 5 Hz samples hold every corner."""
+    behind_deg: float = 50.0
+    """The fingertip rises this far (degrees about the hub) behind the peg it pushes: 2 cm clear of it, so that a
+    policy that misjudges the knob angle by up to about 25 degrees still rises clear of the peg."""
+    rise_from_deg: float = 100.0
+    """Lowest rise angle (degrees about the hub, 0 = +x, counter-clockwise); the finger rises behind the peg
+    whose rise angle falls in the 120 degrees from here, so there is always exactly one, and even the furthest
+    (at 270 degrees) is still pushed 10 degrees before the stroke ends."""
+    end_deg: float = 255.0
+    """Angle at which every stroke ends (degrees about the hub): the end of the middle finger's reach."""
+    push_step_deg: float = 40.0
+    """Largest angle between two knots of a stroke (degrees): 3.1 cm along the circle, so that the measured
+    fingertip, which lags its target, still moves more than the 2 cm filter's threshold between two samples and
+    the filter keeps nearly every corner (at 30 degrees it dropped a fifth of them)."""
+    finger: int = 1
+    """The finger that pushes (0 index, 1 middle, 2 ring); the others hold the home pose."""
 
     def __init__(self, home: np.ndarray, object_position: np.ndarray, **params: Any) -> None:
-        Gait.__init__(self, home, object_position)
-        for k, v in params.items():
-            setattr(self, k, v)
+        Gait.__init__(self, home, object_position, **params)
+        self._plan: tuple[int, list[np.ndarray]] | None = None
 
-    def _point(self, deg: float, z: float) -> np.ndarray:
+    def _point(self, deg: float, radius: float, z: float) -> np.ndarray:
         a = math.radians(deg)
-        return np.array([self.hub[0] + self.radius * math.cos(a), self.hub[1] + self.radius * math.sin(a), z])
+        return np.array([self.hub[0] + radius * math.cos(a), self.hub[1] + radius * math.sin(a), z])
 
-    def _finger(self, centre: float, f: float) -> np.ndarray:
-        lo, hi, span = self.return_z, self.sweep_z, self.span_deg
-        a, b, c = self.phases
-        if f < a:  # sweep through the pegs
-            return self._point(centre - span + 2 * span * f / a, hi)
-        if f < b:  # straight down, clear of the pegs
-            return self._point(centre + span, hi + (lo - hi) * (f - a) / (b - a))
-        if f < c:  # back underneath them
-            return self._point(centre + span - 2 * span * (f - b) / (c - b), lo)
-        return self._point(centre - span, lo + (hi - lo) * (f - c) / (1.0 - c))  # straight up
+    def _stroke(self, obs: Observation, current: np.ndarray) -> list[np.ndarray]:
+        """Knots from ``current``: under the rise point, up beside the pegs, along them to ``end_deg``, down."""
+        p = obs.object_position
+        knob = math.degrees(math.atan2(p[1] - self.hub[1], p[0] - self.hub[0]))
+        rise = (knob - self.behind_deg - self.rise_from_deg) % 120.0 + self.rise_from_deg
+        n = max(1, math.ceil((self.end_deg - rise) / self.push_step_deg - 1e-9))
+        push = [self._point(rise + (self.end_deg - rise) * i / n, self.radius, self.push_z) for i in range(n + 1)]
+        return [current, self._point(rise, self.low_radius, self.low_z), *push,
+                self._point(self.end_deg, self.low_radius, self.low_z)]
 
     def targets(self, t: float, obs: Observation) -> np.ndarray:
-        f = (t % self.period) / self.period
+        u = t / self.step_s
+        k = int(math.floor(u + 1e-6))  # the knot interval; a stroke is planned at its start, from this observation
+        g = min(1.0, max(0.0, u - k))
         tips = self.home.copy()
-        for finger, centre in enumerate(self.centres_deg):
-            tips[finger] = self._finger(centre, (f + finger / 3.0) % 1.0)
+        f = self.finger
+        start = self._point(self.end_deg, self.low_radius, self.low_z)
+        if k == 0:  # from the home pose to where strokes end, under the pegs
+            tips[f] = self.home[f] + (start - self.home[f]) * g
+            return tips
+        plan = self._plan or (1, self._stroke(obs, start))
+        while k >= plan[0] + len(plan[1]) - 1:
+            plan = (plan[0] + len(plan[1]) - 1, self._stroke(obs, plan[1][-1]))
+        self._plan = plan
+        a, b = plan[1][k - plan[0]], plan[1][k - plan[0] + 1]
+        tips[f] = a + (b - a) * g
         return tips
 
 
@@ -195,9 +219,7 @@ class RotateGait(Gait):
     (index finger at the front's -y end, thumb at the back's +y end)."""
 
     def __init__(self, home: np.ndarray, object_position: np.ndarray, **params: Any) -> None:
-        Gait.__init__(self, home, object_position)
-        for k, v in params.items():
-            setattr(self, k, v)
+        Gait.__init__(self, home, object_position, **params)
         self._cycle = -1
 
     def targets(self, t: float, obs: Observation) -> np.ndarray:
@@ -275,18 +297,3 @@ def gait_defaults(task: str) -> dict[str, Any]:
         raise ConfigError(f"no scripted operator for task '{task}' (have: {', '.join(GAITS)})")
     cls = GAITS[task]
     return {name: getattr(cls, name) for name in cls.__dataclass_fields__}
-
-
-def scripted_operator(task: str, params: dict[str, Any] | None = None) -> Operator:
-    """A teleop-session operator (``dime record --operator scripted``): targets from the observed 15-d state."""
-    policy = ScriptedPolicy(task, 30.0, params)
-
-    def operator(session: Any, frame: Any) -> np.ndarray:
-        if session.frame_index == 0:
-            policy.reset()
-        policy.rate_hz = float(getattr(session.source, "fps", 30.0) or 30.0)
-        data = session.sim.data
-        state = np.concatenate([session.sim.fingertips().reshape(12), session.task.object_position(data)])
-        return policy.act(Observation(state, task))
-
-    return operator
