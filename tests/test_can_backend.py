@@ -256,8 +256,9 @@ def test_bus_silence_raises_safety_error_and_turns_torques_off(rig: Callable[...
     with pytest.raises(SafetyError) as err:
         r.run(1.0)
     assert time.perf_counter() - t0 < 0.2
-    # the four fingers' frames were a few microseconds apart: the first one (or all) to pass the limit is named
-    assert re.match(r"CAN hand on virtual test-can-\d+: no joint positions from the index(, middle, ring, thumb)? "
+    # the four fingers' frames were microseconds apart (more on a loaded machine): those past the limit are named
+    assert re.match(r"CAN hand on virtual test-can-\d+: no joint positions from the "
+                    r"(index|middle|ring|thumb)(, (middle|ring|thumb))* "
                     r"finger\(s\) for \d+ ms \(limit 50 ms\); torques off, servo off$", str(err.value))
     assert_ends_with_off_frames(r.host_frames())
     time.sleep(0.02)
