@@ -31,14 +31,19 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
 
-from dime_cli.control.backend import JointState
-from dime_cli.control.controller import ControllerConfig
+from dime_cli.control.backend import HandBackend, JointState
+from dime_cli.control.controller import ControllerConfig, HandController
+from dime_cli.control.mujoco_backend import MujocoBackend
 from dime_cli.errors import DimeError
+from dime_cli.hand.description import HandDescription
+
+if TYPE_CHECKING:
+    from dime_cli.tasks.base import Task
 
 HISTORY = 4096
 """Steps of history kept for the parent (13.6 s at 300 Hz); the parent drains it every camera frame."""
@@ -73,6 +78,37 @@ class LoopSpec:
     """Simulated hand: the last part of each period (s) is waited by spinning instead of sleeping, for precision."""
     start_timeout: float = 60.0
     """Seconds the parent waits for the child to build its backend (the CAN handshake included)."""
+
+
+def build_scene(desc: HandDescription, task: str | None) -> tuple[Task | None, mujoco.MjModel]:
+    """The scene a :class:`LoopSpec` names: the task's (and the task), or the hand alone. The parent's mirror and the
+    child's simulated hand are both built here, so they are the same scene."""
+    if task:
+        from dime_cli.tasks import make_task
+
+        scene = make_task(task)
+        return scene, scene.build(desc)
+    from dime_cli.hand.model import compile_spec, scene_spec
+
+    return None, compile_spec(scene_spec(desc))
+
+
+def open_backend(spec: LoopSpec, desc: HandDescription, controller: HandController,
+                 sim: MujocoBackend | None) -> HandBackend:
+    """The hand backend a :class:`LoopSpec` names: ``sim`` itself (mujoco), or the CAN hand, started, whose target
+    watchdog makes ``controller`` hold where the hand is when no new goal comes (a lost camera)."""
+    if spec.backend == "mujoco":
+        assert sim is not None, "the simulated backend needs its scene"
+        return sim
+    if spec.backend == "can":
+        from dime_cli.can import open_can_backend
+        from dime_cli.can.backend import CanConfig
+
+        backend = open_can_backend(spec.can_interface, spec.can_channel, desc, dry_run=spec.dry_run,
+                                   config=CanConfig(rt_priority=spec.rt_priority))
+        backend.on_target_timeout = lambda state: controller.set_joint_targets(state.q)
+        return backend
+    raise DimeError(f"--backend must be 'mujoco' or 'can', got {spec.backend!r}")
 
 
 class _Layout:
@@ -388,41 +424,20 @@ class _ChildLoop:
 
     def __init__(self, spec: LoopSpec, layout: _Layout, memory: mmap.mmap) -> None:
         from dime_cli.control.clock import realtime_thread
-        from dime_cli.control.controller import HandController
         from dime_cli.hand import load_hand
 
         self.spec, self.layout = spec, layout
         self.v = layout.views(memory)
         self.desc = load_hand(spec.hand)
         self.controller = HandController(self.desc, spec.controller)
-        self.task = None
-        self.sim = None
-        if spec.backend == "mujoco":
-            from dime_cli.control.mujoco_backend import MujocoBackend
-            from dime_cli.hand.model import compile_spec, scene_spec
-
-            if spec.task:
-                from dime_cli.tasks import make_task
-
-                self.task = make_task(spec.task)
-                model = self.task.build(self.desc)
-            else:
-                model = compile_spec(scene_spec(self.desc))
+        self.task, self.sim = None, None
+        if spec.backend == "mujoco":  # the CAN hand needs no scene here: the parent mirrors its joints
+            self.task, model = build_scene(self.desc, spec.task)
             if (model.nq, model.nv) != (layout.nq, layout.nv):
                 raise RuntimeError(f"control process scene has nq={model.nq} nv={model.nv}, the parent's "
                                    f"{layout.nq} / {layout.nv}")
             self.sim = MujocoBackend(self.desc, model)
-            self.backend = self.sim
-        elif spec.backend == "can":
-            from dime_cli.can import open_can_backend
-            from dime_cli.can.backend import CanConfig
-
-            self.backend = open_can_backend(spec.can_interface, spec.can_channel, self.desc, dry_run=spec.dry_run,
-                                            config=CanConfig(rt_priority=spec.rt_priority))
-            # The target watchdog: no new goal for a while (a lost camera) -> hold where the hand is.
-            self.backend.on_target_timeout = lambda state: self.controller.set_joint_targets(state.q)
-        else:
-            raise DimeError(f"--backend must be 'mujoco' or 'can', got {spec.backend!r}")
+        self.backend = open_backend(spec, self.desc, self.controller, self.sim)
         self.realtime = realtime_thread(spec.rt_priority) if spec.backend == "mujoco" else False
         self.goal_seq = 0.0
         self.controller.set_joint_targets(self.backend.read().q)

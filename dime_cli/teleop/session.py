@@ -23,11 +23,9 @@ import numpy as np
 from dime_cli.control.backend import HandBackend, JointState
 from dime_cli.control.controller import ControllerConfig, HandController
 from dime_cli.control.mujoco_backend import MujocoBackend
-from dime_cli.control.process import ControlProcess, LoopSpec
-from dime_cli.errors import DimeError
+from dime_cli.control.process import ControlProcess, LoopSpec, build_scene, open_backend
 from dime_cli.hand import load_hand
 from dime_cli.hand.description import HandDescription
-from dime_cli.hand.model import compile_spec, scene_spec
 from dime_cli.perception.types import Frame, HandLandmarks
 from dime_cli.teleop.stats import StageTimer
 from dime_cli.teleop.status import LoopStatus
@@ -120,14 +118,7 @@ class TeleopSession:
 
         self.config = config
         self.desc: HandDescription = load_hand(config.hand)
-        self.task = None
-        if config.task:
-            from dime_cli.tasks import make_task
-
-            self.task = make_task(config.task)
-            self.model = self.task.build(self.desc)
-        else:
-            self.model = compile_spec(scene_spec(self.desc))
+        self.task, self.model = build_scene(self.desc, config.task)
         self.sim = MujocoBackend(self.desc, self.model)
         self.source = open_source(config.source)
         self.keypoints = None  # created on the first camera image, so landmark files need no model
@@ -137,9 +128,12 @@ class TeleopSession:
         auto = config.is_live() or config.backend == "can" or not config.headless
         self.realtime = config.realtime if config.realtime is not None else auto
         self._loop: ControlProcess | None = None
+        spec = LoopSpec(hand=config.hand, task=config.task, backend=config.backend,
+                        can_interface=config.can_interface, can_channel=config.can_channel, dry_run=config.dry_run,
+                        rt_priority=config.rt_priority, controller=config.controller)
         try:
-            self.backend: HandBackend | ControlProcess = self._start_control_process() if self.realtime \
-                else self._make_backend()
+            self.backend: HandBackend | ControlProcess = self._start_control_process(spec) if self.realtime \
+                else open_backend(spec, self.desc, self.controller, self.sim)
         except BaseException:
             self.source.close()
             raise
@@ -160,26 +154,7 @@ class TeleopSession:
             raise
 
     # ---- set-up ----
-    def _make_backend(self) -> HandBackend:
-        if self.config.backend == "mujoco":
-            return self.sim
-        if self.config.backend == "can":
-            from dime_cli.can import open_can_backend
-            from dime_cli.can.backend import CanConfig
-
-            c = self.config
-            backend = open_can_backend(c.can_interface, c.can_channel, self.desc, dry_run=c.dry_run,
-                                       config=CanConfig(rt_priority=c.rt_priority))
-            # The target watchdog: no new target for a while (a lost camera) -> hold where the hand is.
-            backend.on_target_timeout = lambda state: self.controller.set_joint_targets(state.q)
-            return backend
-        raise DimeError(f"--backend must be 'mujoco' or 'can', got {self.config.backend!r}")
-
-    def _start_control_process(self) -> ControlProcess:
-        c = self.config
-        spec = LoopSpec(hand=c.hand, task=c.task, backend=c.backend, can_interface=c.can_interface,
-                        can_channel=c.can_channel, dry_run=c.dry_run, rt_priority=c.rt_priority,
-                        controller=c.controller)
+    def _start_control_process(self, spec: LoopSpec) -> ControlProcess:
         self._loop = ControlProcess(spec, len(self.desc.joint_names), self.model.nq, self.model.nv,
                                     period=self.sim.period).start()
         return self._loop
