@@ -166,8 +166,9 @@ def run(quick: bool = False) -> BenchReport:
         _jitter(report, video, model, frames / 30.0, rt_priority=20, runtime=runtimes[-1])
     src = os.environ.get("DIME_BENCH_VIDEO") or "the drawn demo hand (bundled landmarks)"
     report.notes.append(
-        f"{frames} frames of 640x480 video ({src}); one inference thread (lockstep: perception runs a frame ahead "
-        "on its own thread); the dex-retargeting figures are the issue's, measured on this CPU, not in this run."
+        f"{frames} frames of 640x480 video ({src}); inference threads: 2 in lockstep (perception runs a frame ahead "
+        "on its own thread), 1 in real time; the dex-retargeting figures are the issue's, measured on this CPU, "
+        "not in this run."
     )
     report.notes.append(
         "In real time the 300 Hz loop runs in a control process of its own (dime_cli/loop/"

@@ -234,9 +234,10 @@ class TeleopSession:
         if self.keypoints is None:
             from dime_cli.perception.hand_tracker import HandTrackerConfig, MediaPipeHandTracker
 
-            # One inference thread: in real time it leaves a core to the 300 Hz control process; in lockstep the
-            # model runs ahead on a thread of its own (KeypointPrefetcher) beside the loop's thread.
-            threads = 1
+            # Real time: one inference thread, leaving a core to the 300 Hz control process. Lockstep: two; the
+            # model runs ahead on a thread of its own (KeypointPrefetcher) and, with both cores, no longer bounds
+            # the frame rate (one thread: ~78 fps on the 2-core CI machine, two: ~107 fps; docs/benchmarks.md).
+            threads = 1 if self.realtime else 2
             config = HandTrackerConfig(runtime=self.keypoint_runtime, threads=threads)
             self.keypoints = MediaPipeHandTracker(self.config.hand_model, config)
         return self.keypoints
