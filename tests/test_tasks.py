@@ -185,13 +185,21 @@ def _turn_cube(task, model, data, degrees: float, steps: int = 1) -> object:
     return status
 
 
-@pytest.mark.parametrize(("degrees", "solved"), [(89.0, False), (91.0, True), (-89.0, False), (-91.0, True)])
-def test_rotate_succeeds_past_90_degrees_either_way(rotate_scene, degrees: float, solved: bool) -> None:
+@pytest.mark.parametrize(("degrees", "solved"), [(89.0, False), (91.0, True), (-89.0, False), (-91.0, False)])
+def test_rotate_succeeds_past_90_degrees_counter_clockwise(rotate_scene, degrees: float, solved: bool) -> None:
     task, model, data = rotate_scene
     task.reset(data, seed=5)
     status = _turn_cube(task, model, data, degrees)
-    assert math.degrees(status.state.angle) == pytest.approx(abs(degrees), abs=1e-6)
+    assert math.degrees(status.state.angle) == pytest.approx(degrees, abs=1e-6)  # clockwise counts negative
     assert status.success is solved and not status.dropped
+
+
+@pytest.mark.parametrize("degrees", [91.0, -91.0])
+def test_rotate_direction_zero_counts_either_way(hand, degrees: float) -> None:
+    task, model, data = _built("rotate", hand, direction=0)
+    task.reset(data, seed=5)
+    status = _turn_cube(task, model, data, degrees)
+    assert math.degrees(status.state.angle) == pytest.approx(abs(degrees), abs=1e-6) and status.success
 
 
 def test_rotate_direction_option_counts_one_way_only(hand) -> None:

@@ -40,8 +40,11 @@ class RotateConfig(TaskConfig):
     benchmark's 30 s keeps 50 trials per cell affordable on a small machine (raise it with -o time_limit=60)."""
     target_angle_deg: float = 90.0
     """In-plane rotation to reach (degrees); the paper reports 90 and 180."""
-    direction: int = 0
-    """Which way counts: +1 counter-clockwise about wrist z (seen from above), -1 clockwise, 0 either way."""
+    direction: int = 1
+    """Which way counts: +1 counter-clockwise about wrist z (seen from above), -1 clockwise, 0 either way. The
+    default is the demonstrated way: the paper's task is to turn the cube on in one sense, and every bundled
+    demonstration turns it counter-clockwise, so a cube knocked 90 degrees clockwise (as random pushing sometimes
+    does) is no success."""
     cube_size: float = 0.045
     """Edge length of the cube (m)."""
     cube_mass: float = 0.05
