@@ -69,6 +69,10 @@ LIMITS = {"flip": 5.0, "spin": 8.0, "rotate": 20.0}
 """Shorter time limits than the tasks' own keep this fast; each is longer than the scripted operator needs here."""
 SEEDS = 9000
 """Two evaluation seeds from the range the reported figures use (never used to tune anything)."""
+BLIND = {"flip": ("hold", "random"), "spin": ("hold", "random"), "rotate": ("hold", "random", "replay")}
+"""The baselines asserted to fail on those seeds. Open-loop replay of demonstration 0 is asserted on rotate only: it
+still solves flip and spin on many seeds (docs/learning.md), and rotate on 7 of the 20 evaluation seeds, though not
+on these two (it turns the cube 69 and 19 degrees in 30 s there)."""
 
 
 @pytest.mark.parametrize("task", list(LIMITS))
@@ -78,10 +82,8 @@ def test_hold_and_random_fail_where_the_scripted_operator_succeeds(task: str) ->
     from dime_cli.learn.scripted import ScriptedPolicy
 
     options = {"time_limit": LIMITS[task]}
-    # Open-loop replay of demonstration 0 is not asserted: it still solves every task on some seeds (30-80% in
-    # docs/learning.md), a target this project has not met; the random baseline solves rotate now and then (10%).
     with ProcessRunner(2) as runner:
-        for name in ("hold", "random"):
+        for name in BLIND[task]:
             r = evaluate(baseline_policy(name, task), task, 2, SEEDS, options, runner=runner)
             assert r.successes == 0, (name, [t.outcome for t in r.trials])
         r = evaluate(ScriptedPolicy(task, 30.0), task, 2, SEEDS, options, action_hz=30.0, runner=runner)
