@@ -31,10 +31,13 @@ def test_spin_gait_survives_5hz_actions_streamed_linearly() -> None:
     assert result.successes == 2, result.to_dict()
 
 
-def _spin_observation(knob_deg: float) -> Observation:
+def _spin_observation(knob_deg: float, turned_deg: float = 0.0) -> Observation:
+    """The state of a knob at ``knob_deg`` that has turned ``turned_deg`` of its 120 since the reset: the hub plus
+    the vector from the marked prong's goal point to its tip (``SpinTask.object_position``)."""
     tips = np.array([[0.116, -0.054, 0.06], [0.118, 0.0, 0.06], [0.116, 0.054, 0.06], [-0.043, -0.092, 0.106]])
-    a = np.radians(knob_deg)
-    return Observation(np.r_[tips.ravel(), 0.08 + 0.045 * np.cos(a), 0.045 * np.sin(a), 0.115], "spin")
+    a, g = np.radians(knob_deg), np.radians(knob_deg - turned_deg + 120.0)
+    arm = 0.045 * np.array([np.cos(a) - np.cos(g), np.sin(a) - np.sin(g)])
+    return Observation(np.r_[tips.ravel(), 0.08 + arm[0], arm[1], 0.115], "spin")
 
 
 def _hub_angle(p: np.ndarray) -> float:

@@ -384,16 +384,25 @@ def test_spin_accumulates_whole_turns_and_honours_direction(hand) -> None:
     assert math.degrees(status.state.angle) == pytest.approx(480.0) and not status.success
 
 
-def test_spin_state_carries_the_knob_angle(spin_scene) -> None:
+def test_spin_state_carries_the_knob_angle_and_the_turn_to_its_goal(spin_scene) -> None:
+    # The knob's entry is the hub plus the vector from the marked prong's goal point to its tip: its length tells
+    # the turn still to go, and it is the hub itself (at the knob's height) once the knob is at its goal.
     task, model, data = spin_scene
-    task.reset(data, seed=0)
-    hub, marker0 = data.xpos[task.body_id].copy(), task.object_position(data)
-    _turn_knob(task, model, data, 90.0)
-    marker1 = task.object_position(data)
-    np.testing.assert_allclose(task.object_state(data).position, hub)  # the hub does not move
-    arm0, arm1 = (marker0 - hub)[:2], (marker1 - hub)[:2]
-    turned = math.degrees(math.atan2(arm0[0] * arm1[1] - arm0[1] * arm1[0], arm0 @ arm1))
-    assert turned == pytest.approx(90.0) and np.linalg.norm(arm0) == pytest.approx(task.config.prong_length)
+    r = task.config.prong_length
+    for seed in (0, 1):
+        task.reset(data, seed)
+        hub = data.xpos[task.body_id].copy()
+        for turned in (0.0, 30.0, 60.0, 90.0, 120.0):
+            arm = task.object_position(data) - hub
+            assert arm[2] == pytest.approx(0.0, abs=1e-9)
+            np.testing.assert_allclose(np.linalg.norm(arm), 2 * r * math.sin(math.radians(120.0 - turned) / 2), atol=1e-9)
+            tip = data.site_xpos[task.marker_site] - hub
+            assert math.degrees(math.atan2(tip[1], tip[0])) == pytest.approx(
+                math.degrees(task.knob_angle(data)), abs=1e-6
+            )
+            _turn_knob(task, model, data, 30.0)
+        np.testing.assert_allclose(task.object_state(data).position, hub)  # the hub does not move
+        np.testing.assert_allclose(arm, 0.0, atol=1e-9)  # at 120 degrees: at the goal
 
 
 # ---- rewards: linear in the distance to the target pose ----

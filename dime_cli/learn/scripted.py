@@ -21,6 +21,7 @@ MCAP episodes as a human, labelled ``operator=scripted``; :class:`ScriptedPolicy
 
 from __future__ import annotations
 
+import cmath
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -157,6 +158,12 @@ class SpinGait(Gait):
     ends: the 12 mm pad and the 7 mm peg touch at 19 mm (a chord of 24 degrees on the 45 mm circle), less the
     fingertip's lag behind its target (measured: the knob stopped 7 degrees short at 24). A stroke that is to leave
     the peg at angle a ends the fingertip's target at a - lead."""
+    final_drop: float = 0.006
+    """The stroke that is to leave the knob at its goal (one that ends before ``end_deg``) pushes this much (m)
+    lower on the pegs than the others. Its states then differ from those of a stroke that runs on to the end of
+    reach, so a nearest-neighbour policy near the goal copies a stroke that stops there (with the same height on
+    every stroke, INN copied a stroke that ran on and overshot: 3/20 on seeds 0-19; 6 mm lower, 8/20; 10 mm lower,
+    5/20). 6 mm keeps the pad on the peg's lower half, above its end."""
     done_deg: float = 2.5
     """Closer than this to the goal (degrees), the finger makes no further stroke and waits under the pegs."""
 
@@ -165,15 +172,24 @@ class SpinGait(Gait):
         self._plan: tuple[int, list[np.ndarray]] | None = None
         self._lift = 0.0
         self._start: float | None = None
+        self._goal: complex | None = None
         self._last = 0.0
         self._turned = 0.0
 
     def _see(self, obs: Observation) -> float:
-        """The knob's height (the marker's z is the hub's) and its angle (degrees) from the observed marker; the
-        turn since the first observation is accumulated from it."""
+        """The knob's height (the state's z is the marker's, the hub's height) and its angle (degrees) from the
+        observed object entry: the hub plus the vector from the marked prong's goal point to its tip
+        (``SpinTask.object_position``). At the first observation the knob is ``goal_deg`` short of its goal, which
+        fixes the goal point; from then on the tip is that vector plus the goal point. The turn since the first
+        observation is accumulated from the angle."""
         p = obs.object_position
         self._lift = float(p[2]) - self.hub[2]
-        knob = math.degrees(math.atan2(p[1] - self.hub[1], p[0] - self.hub[0]))
+        arm = complex(p[0] - self.hub[0], p[1] - self.hub[1])
+        if self._goal is None:
+            # arm = r (e^(i start) - e^(i goal)) = r e^(i goal) (e^(-i goal_deg) - 1)
+            chord = cmath.exp(-1j * math.radians(self.goal_deg)) - 1.0
+            self._goal = self.radius * cmath.exp(1j * (cmath.phase(arm) - cmath.phase(chord)))
+        knob = math.degrees(cmath.phase(arm + self._goal))
         if self._start is None:
             self._start = self._last = knob
         self._turned += (knob - self._last + 180.0) % 360.0 - 180.0
@@ -195,7 +211,8 @@ class SpinGait(Gait):
         peg = rise + self.behind_deg
         end = min(self.end_deg, peg + remaining - self.lead_deg)
         n = max(1, math.ceil((end - rise) / self.push_step_deg - 1e-9))
-        push = [self._point(rise + (end - rise) * i / n, self.radius, self.push_z) for i in range(n + 1)]
+        z = self.push_z - (self.final_drop if end < self.end_deg else 0.0)
+        push = [self._point(rise + (end - rise) * i / n, self.radius, z) for i in range(n + 1)]
         return [
             current,
             self._point(rise, self.low_radius, self.low_z),

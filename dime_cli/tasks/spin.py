@@ -19,7 +19,8 @@ from dime_cli.hand.description import HandDescription
 from dime_cli.tasks.base import TASKS, ObjectState, Task, TaskConfig, check_range, check_rotation_goal
 
 MARKER_SITE = "knob_marker"
-"""Site at the tip of the knob's marked (red) prong; its position is the knob's entry in the 15-d state."""
+"""Site at the tip of the knob's marked (red) prong; where it is against where the goal leaves it is the knob's entry
+in the 15-d state (:meth:`SpinTask.object_position`)."""
 
 
 @dataclass
@@ -58,9 +59,12 @@ class SpinConfig(TaskConfig):
     """Reset: the knob's mount is raised or lowered by up to +-this (m): a valve set up anew for each session. The
     fingertip has to push at the pegs' height, which only the observed marker (its z) tells; an open-loop stroke at
     the wrong height passes under the pegs or runs into the prongs."""
-    angle_noise_deg: float = 180.0
-    """Reset: the knob's angle is uniform within +-this (degrees): the marked prong, whose tip is the knob's entry
-    in the state, starts anywhere on its circle."""
+    angle_noise_deg: float = 60.0
+    """Reset: the knob's angle is uniform within +-this (degrees). The three prongs are alike, so a knob turned by
+    120 degrees is the same knob: +-60 gives every start the pegs can have, each once, and so defeats an open-loop
+    stroke sequence as much as +-180 does. It also keeps the marked prong's goal within one 120-degree sector: with
+    +-180 two physically identical starts put the marker (and the state) 120 or 240 degrees apart, and a nearest
+    neighbour among 30 demonstrations finds a third as many alike."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -172,12 +176,14 @@ class SpinTask(Task):
         self.hinge_qpos = int(model.jnt_qposadr[joint])
         self.marker_site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, MARKER_SITE)
         self.hinge_dof = int(model.jnt_dofadr[joint])
+        self._start_angle = 0.0
         mount = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("knob_post", "knob_bar")]
         self._mount = [(g, float(model.geom_pos[g, 2])) for g in mount]
 
     def randomize(self, data: mujoco.MjData, rng: np.random.Generator) -> None:
         c, model = self.config, self._bound()[0]
         data.qpos[self.hinge_qpos] = math.radians(rng.uniform(-c.angle_noise_deg, c.angle_noise_deg))
+        self._start_angle = float(data.qpos[self.hinge_qpos])
         model.dof_damping[self.hinge_dof] = rng.uniform(*c.damping_range)
         model.dof_frictionloss[self.hinge_dof] = rng.uniform(*c.friction_range)
         lift = rng.uniform(-c.height_noise, c.height_noise)
@@ -194,7 +200,7 @@ class SpinTask(Task):
         return float(data.qpos[self.hinge_qpos])
 
     def progress(self, data: mujoco.MjData) -> float:
-        turned = self.knob_angle(data) - getattr(self, "_start_angle", 0.0)
+        turned = self.knob_angle(data) - self._start_angle
         return abs(turned) if self.config.direction == 0 else self.config.direction * turned
 
     def target_angle(self) -> float:
@@ -203,10 +209,26 @@ class SpinTask(Task):
     def target_position(self, data: mujoco.MjData) -> np.ndarray:
         return data.xpos[self.body_id].copy()
 
+    def goal_angle(self) -> float:
+        """The hinge angle (rad) at which the knob meets its goal: the start turned by ``target_angle_deg``,
+        counter-clockwise unless ``direction`` is -1 (with 0, either way counts; the goal point is the
+        counter-clockwise one, the way the scripted operator turns it)."""
+        way = -1.0 if self.config.direction == -1 else 1.0
+        return self._start_angle + way * self.target_angle()
+
     def object_position(self, data: mujoco.MjData) -> np.ndarray:
-        # The hub never moves; the marked prong's tip carries the knob's angle into the learners' 15-d state.
+        """The knob's 3 entries of the 15-d state: the hub plus the vector from the marked prong's goal position
+        to its tip (x, y), at the knob's height (z).
+
+        A policy has to know both where the pegs are and how far the knob still has to turn; the tip alone tells
+        only the first (the same tip is the start of one episode and the goal of another). The vector from the
+        goal point to the tip carries both: its length is the angle still to turn (2 r sin(remaining / 2)), its
+        direction the pegs' phase; it is the hub itself at the goal. A real set-up knows its goal (the experimenter
+        sets it) and tracks the marker, so the tracker's noise is the marker's."""
         self._bound()
-        return data.site_xpos[self.marker_site].copy()
+        g, r = self.goal_angle(), self.config.prong_length
+        # hub + (tip - goal point), where goal point = hub + r (cos g, sin g) at the tip's height
+        return data.site_xpos[self.marker_site] - np.array([r * math.cos(g), r * math.sin(g), 0.0])
 
     def errors(self, data: mujoco.MjData, state: ObjectState) -> tuple[float, float]:
         # The orientation error is the distance to the goal angle either side: overshooting costs as much.
