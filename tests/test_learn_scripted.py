@@ -125,3 +125,20 @@ def test_scripted_policy_file_and_errors(tmp_path: Path) -> None:
     assert gait_defaults("rotate")["period"] == 1.6
     with pytest.raises(ConfigError, match="SpinGait has no parameter 'period'"):
         ScriptedPolicy("spin", 30.0, {"period": 2.0}).act(_spin_observation(0.0))
+
+
+@pytest.mark.parametrize(("turned_deg", "final"), [(0.0, False), (90.0, True)])
+def test_spin_gait_stops_the_knob_at_its_goal_with_a_lower_stroke(turned_deg: float, final: bool) -> None:
+    # The knob at 100 degrees (pegs at 100, 220, 340): the stroke rises behind the peg at 220. 120 degrees short of
+    # the goal it pushes on to the end of reach; 30 degrees short it stops lead_deg before the peg meets the goal,
+    # and runs lower on the pegs, so a nearest neighbour tells the two apart.
+    d = gait_defaults("spin")
+    policy = ScriptedPolicy("spin", 5.0)
+    policy.act(_spin_observation(100.0 - turned_deg))  # the first observation: the knob 120 degrees from its goal
+    middle = np.array([policy.act(_spin_observation(100.0, turned_deg))[1] for _ in range(14)])
+    up = np.flatnonzero(middle[:, 2] > 0.08)
+    high = middle[up[: np.argmax(np.diff(np.r_[up, 99]) > 1) + 1]]  # the first stroke
+    assert _hub_angle(high[0]) == pytest.approx(220.0 - d["behind_deg"])
+    end = 220.0 + (120.0 - turned_deg) - d["lead_deg"] if final else d["end_deg"]
+    assert _hub_angle(high[-1]) == pytest.approx(end)
+    np.testing.assert_allclose(high[:, 2], d["push_z"] - (d["final_drop"] if final else 0.0))

@@ -395,7 +395,8 @@ def test_spin_state_carries_the_knob_angle_and_the_turn_to_its_goal(spin_scene) 
         for turned in (0.0, 30.0, 60.0, 90.0, 120.0):
             arm = task.object_position(data) - hub
             assert arm[2] == pytest.approx(0.0, abs=1e-9)
-            np.testing.assert_allclose(np.linalg.norm(arm), 2 * r * math.sin(math.radians(120.0 - turned) / 2), atol=1e-9)
+            chord = 2 * r * math.sin(math.radians(120.0 - turned) / 2)
+            assert np.linalg.norm(arm) == pytest.approx(chord, abs=1e-9)
             tip = data.site_xpos[task.marker_site] - hub
             assert math.degrees(math.atan2(tip[1], tip[0])) == pytest.approx(
                 math.degrees(task.knob_angle(data)), abs=1e-6
