@@ -69,6 +69,10 @@ LIMITS = {"flip": 5.0, "spin": 8.0, "rotate": 20.0}
 """Shorter time limits than the tasks' own keep this fast; each is longer than the scripted operator needs here."""
 SEEDS = 9000
 """Two evaluation seeds from the range the reported figures use (never used to tune anything)."""
+REPLAY_TRIALS = {"spin": 4}
+"""Tasks on which open-loop replay of demonstration 0 is asserted to fail too, and on how many seeds from
+``SEEDS`` (the scripted operator succeeds on the same ones): on spin the knob's start puts demonstration 0's strokes
+beside the pegs, and its stop at the goal is that of a knob started elsewhere."""
 
 
 @pytest.mark.parametrize("task", list(LIMITS))
@@ -78,11 +82,13 @@ def test_hold_and_random_fail_where_the_scripted_operator_succeeds(task: str) ->
     from dime_cli.learn.scripted import ScriptedPolicy
 
     options = {"time_limit": LIMITS[task]}
-    # Open-loop replay of demonstration 0 is not asserted: it still solves every task on some seeds (30-80% in
-    # docs/learning.md), a target this project has not met; the random baseline solves rotate now and then (10%).
+    trials = REPLAY_TRIALS.get(task, 2)
+    # Open-loop replay of demonstration 0 is asserted on spin only: on flip and rotate it still solves some seeds
+    # (docs/learning.md), a target not met there; the random baseline solves rotate now and then (10%).
     with ProcessRunner(2) as runner:
-        for name in ("hold", "random"):
-            r = evaluate(baseline_policy(name, task), task, 2, SEEDS, options, runner=runner)
-            assert r.successes == 0, (name, [t.outcome for t in r.trials])
-        r = evaluate(ScriptedPolicy(task, 30.0), task, 2, SEEDS, options, action_hz=30.0, runner=runner)
-        assert r.successes == 2, [(t.outcome, t.time) for t in r.trials]
+        names = ("hold", "random", "replay") if task in REPLAY_TRIALS else ("hold", "random")
+        for name in names:
+            r = evaluate(baseline_policy(name, task), task, trials, SEEDS, options, runner=runner)
+            assert r.successes == 0, (name, [(t.outcome, t.angle_deg) for t in r.trials])
+        r = evaluate(ScriptedPolicy(task, 30.0), task, trials, SEEDS, options, action_hz=30.0, runner=runner)
+        assert r.successes == trials, [(t.outcome, t.time) for t in r.trials]
