@@ -104,3 +104,22 @@ def test_cli_record_headless(tmp_path: Path) -> None:
     assert code == 0
     assert len(list(tmp_path.glob("*.mcap"))) == 1
     assert main(["record", "--task", "none", "--headless", "--out", str(tmp_path)]) == 2
+
+
+def test_cli_record_films_the_run_side_by_side(tmp_path: Path, capsys) -> None:
+    import cv2
+
+    video = tmp_path / "run.mp4"
+    args = ["record", "--task", "rotate", "--source", "demo", "--out", str(tmp_path / "eps"), "--count", "2"]
+    args += ["--max-seconds", "0.5", "--robot-image-hz", "0", "--side-by-side", str(video), "--view-size", "160x120"]
+    assert main(args) == 0
+    assert len(list((tmp_path / "eps").glob("*.mcap"))) == 2  # --side-by-side implies --headless: no key waits
+    cap = cv2.VideoCapture(str(video))
+    frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+    cap.release()
+    assert size == (320, 120)  # camera | rendered hand, each half --view-size
+    assert frames >= 2 * 15  # both episodes' 0.5 s at the demo's 30 fps
+    capsys.readouterr()
+    code = main(["record", "--operator", "scripted", "--task", "flip", "--side-by-side", str(video), "--out", "x"])
+    assert code == 2 and "--side-by-side applies to --operator human only" in capsys.readouterr().err

@@ -101,7 +101,7 @@ VIEW_SIZE = typer.Option(
     "480x360",
     "--view-size",
     metavar="WxH",
-    help="Size of each half of the --out video (camera | rendered hand), e.g. 640x480.",
+    help="Size of each half of the side-by-side video (camera | rendered hand), e.g. 640x480.",
 )
 FOXGLOVE = typer.Option(
     None,

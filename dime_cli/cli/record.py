@@ -68,6 +68,14 @@ def record(
         "--successes-only",
         help="Scripted operator: discard failed episodes and go on with new seeds until --count successes.",
     ),
+    video: Path | None = typer.Option(
+        None,
+        "--side-by-side",
+        metavar="FILE.mp4",
+        help="Human operator: also write the side-by-side view (camera | rendered hand) of the whole run to this "
+        "mp4 (implies --headless).",
+    ),
+    view_size: str = o.VIEW_SIZE,
     source: str = o.SOURCE,
     task: str = o.RECORD_TASK,
     hand: str = o.HAND,
@@ -112,12 +120,13 @@ def record(
         profile,
         hand_model,
         headless,
-        None,
+        video,
         seed,
         duration,
         realtime,
         rt_priority,
         keypoint_runtime=keypoint_runtime,
+        view_size=view_size,
         foxglove=foxglove,
         foxglove_host=foxglove_host,
         can_fault=can_fault,
@@ -133,6 +142,11 @@ def record(
         "--successes-only": ("successes_only", successes_only or None),
     }
     if operator == "scripted":
+        if video is not None:
+            raise DimeError(
+                "--side-by-side applies to --operator human only "
+                "(`dime replay EPISODE --out FILE.mp4` films a recorded one)"
+            )
         if config.task is None:
             raise DimeError("--operator scripted needs a task (--task " + ", ".join(o.task_choices(False)) + ")")
         from dime_cli.learn.record import ScriptedRecordConfig

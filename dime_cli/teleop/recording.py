@@ -208,6 +208,13 @@ def record_episodes(
 
             viewer = Viewer(session, key_callback=keys.viewer_callback)
         interactive = keys.interactive or viewer is not None
+        video = None
+        if teleop.out is not None:  # --video: the side-by-side view of the whole run, episodes and pauses alike
+            from dime_cli.teleop.app import SideBySide
+
+            video = SideBySide(session, Path(teleop.out), teleop.view_size)
+            session.frame_hooks.append(video)
+        ok = False
         try:
             for i in range(config.count):
                 title = f"dime record {i + 1}/{config.count}"
@@ -224,7 +231,15 @@ def record_episodes(
                     if i + 1 < config.count:
                         console.print("[yellow]the source ended: no more episodes to record[/]")
                     break
+            ok = True
+        except KeyboardInterrupt:
+            ok = True  # Ctrl-C keeps the video filmed so far, as it keeps the episode
+            raise
         finally:
+            if video is not None:
+                written = video.close(ok)
+                if written is not None:
+                    console.print(f"wrote [bold]{written}[/]")
             if viewer is not None:
                 viewer.close(True)
             if foxglove is not None:
