@@ -88,7 +88,7 @@ def serve(
     should_stop: Callable[[], bool],
     tick: Callable[[AllegroEmulator, CanHub], None] | None = None,
 ) -> dict[str, Any]:
-    """Serve an emulated hand until ``should_stop()``; returns its final :func:`report`.
+    """Serve an emulated hand on a loopback TCP bus until ``should_stop()``; returns its final :func:`report`.
 
     ``on_ready(channel)`` runs once the hub listens and the emulator is on it; ``tick`` every 20 ms (for the fault
     plan, a live table or commands). Ctrl-C ends it too (the report's ``interrupted`` is then true).
@@ -101,23 +101,54 @@ def serve(
         emu = AllegroEmulator(desc, bus, config=options.emulator)
         with emu:
             on_ready(hub.channel)
-            plan, servo_on_at, interrupted = options.plan, None, False
             try:
-                while not should_stop():
-                    time.sleep(0.02)
-                    if plan is not None:
-                        if servo_on_at is None and emu.servo_on:
-                            servo_on_at = time.perf_counter()
-                        if servo_on_at is not None and time.perf_counter() - servo_on_at >= plan.after:
-                            emu.inject(plan.fault)
-                            plan = None
-                    if tick is not None:
-                        tick(emu, hub)
-            except KeyboardInterrupt:  # Ctrl-C ends the device; the report says so
-                interrupted = True
+                interrupted = run_device(emu, options.plan, should_stop, (lambda e: tick(e, hub)) if tick else None)
             finally:
                 bus.shutdown()
             return {"interrupted": interrupted, **report(emu, hub)}
+
+
+def serve_socketcan(
+    hand: str,
+    channel: str,
+    plan: FaultPlan | None,
+    should_stop: Callable[[], bool],
+    tick: Callable[[AllegroEmulator], None] | None = None,
+) -> dict[str, Any]:
+    """Serve an emulated hand on a kernel SocketCAN interface (a vcan) until ``should_stop()`` or Ctrl-C; returns
+    its final counters and events (``interrupted`` true after Ctrl-C)."""
+    from dime_cli.hand.description import load_hand
+
+    emu = AllegroEmulator(load_hand(hand), interface="socketcan", channel=channel)
+    with emu:
+        interrupted = run_device(emu, plan, should_stop, tick)
+    counts = {"channel": channel, **emu.counts, "servo_on": emu.servo_on, "events": emu.events}
+    return {"interrupted": interrupted, **counts}
+
+
+def run_device(
+    emu: AllegroEmulator,
+    plan: FaultPlan | None,
+    should_stop: Callable[[], bool],
+    tick: Callable[[AllegroEmulator], None] | None = None,
+) -> bool:
+    """The device's own loop, every 20 ms until ``should_stop()``: start the fault ``plan`` once the host has had
+    the servo on for ``plan.after`` seconds, then ``tick``. True if Ctrl-C ended it."""
+    servo_on_at = None
+    try:
+        while not should_stop():
+            time.sleep(0.02)
+            if plan is not None:
+                if servo_on_at is None and emu.servo_on:
+                    servo_on_at = time.perf_counter()
+                if servo_on_at is not None and time.perf_counter() - servo_on_at >= plan.after:
+                    emu.inject(plan.fault)
+                    plan = None
+            if tick is not None:
+                tick(emu)
+    except KeyboardInterrupt:  # Ctrl-C ends the device; the report says so
+        return True
+    return False
 
 
 # ---- the child process ----
@@ -244,8 +275,11 @@ class EmulatedHand:
 
     def _read(self) -> None:
         assert self._proc is not None and self._proc.stdout is not None
-        for line in self._proc.stdout:
-            self._lines.put(line.rstrip("\n"))
+        try:
+            for line in self._proc.stdout:
+                self._lines.put(line.rstrip("\n"))
+        except (OSError, ValueError):  # stop() closed the pipe of a child that never reached EOF
+            pass
         self._lines.put(None)
 
     def _command(self, line: str) -> None:
@@ -308,6 +342,8 @@ class EmulatedHand:
                 break
             if line.startswith("{"):
                 self.final = json.loads(line)
+        if proc.stdout is not None:
+            proc.stdout.close()  # the reader has seen EOF (or gave up): no pipe left open for the collector
 
     def __enter__(self) -> EmulatedHand:
         return self.start()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import can
@@ -114,3 +115,24 @@ class BusMonitor:
             (f"0x{k[0]:03x}{' RTR' if k[1] else ''}{' ERR' if k[2] else ''}", s.count, s.rate_hz, s.text)
             for k, s in sorted(self.ids.items())
         ]
+
+
+def watch_bus(
+    bus: can.BusABC,
+    monitor: BusMonitor,
+    should_stop: Callable[[], bool],
+    step: Callable[[], object] | None = None,
+    tick: Callable[[], None] | None = None,
+) -> None:
+    """Decode every frame on ``bus`` into ``monitor`` until ``should_stop()``. ``step`` (a controller making the
+    traffic, ``dime can monitor --demo``) runs once per pass, and then the bus is drained without waiting; without it
+    a pass waits up to 50 ms for a frame. ``tick`` runs after each pass (a live table)."""
+    while not should_stop():
+        if step is not None:
+            step()
+        msg = bus.recv(timeout=0.0 if step is not None else 0.05)
+        while msg is not None:
+            monitor.add(msg)
+            msg = bus.recv(timeout=0.0)
+        if tick is not None:
+            tick()

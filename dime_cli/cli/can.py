@@ -24,7 +24,7 @@ from dime_cli import interrupts
 from dime_cli.can import protocol as P
 from dime_cli.can.bus import open_bus
 from dime_cli.can.defaults import DEFAULT_CHANNELS, DEFAULT_PORT, FAULTS
-from dime_cli.can.monitor import BusMonitor, query_hand
+from dime_cli.can.monitor import BusMonitor, query_hand, watch_bus
 from dime_cli.cli import app
 from dime_cli.console import live, plural, print_json
 from dime_cli.console import stdout as console
@@ -154,14 +154,13 @@ def monitor(
     stop_at = time.perf_counter() + seconds if seconds > 0 else math.inf
     try:
         with live(_monitor_table(mon, channel), refresh_per_second=4) as view, interrupts.ends_here():
-            while time.perf_counter() < stop_at:
-                if loop is not None:
-                    loop.step()
-                msg = bus.recv(timeout=0.0 if loop is not None else 0.05)
-                while msg is not None:
-                    mon.add(msg)
-                    msg = bus.recv(timeout=0.0)
-                view.update(_monitor_table(mon, channel))
+            watch_bus(
+                bus,
+                mon,
+                lambda: time.perf_counter() >= stop_at,
+                loop.step if loop is not None else None,
+                lambda: view.update(_monitor_table(mon, channel)),
+            )
     finally:
         bus.shutdown()
         if loop is not None:
@@ -258,14 +257,22 @@ def emulate(
         raise ConfigError(f"--can-interface: expected tcp or socketcan, got {interface!r}")
     if fault is not None and fault not in FAULTS:
         raise ConfigError(f"--fault: expected one of {', '.join(FAULTS)}, got {fault!r}")
-    from dime_cli.can.device import DeviceOptions, FaultPlan, serve
+    from dime_cli.can.device import DeviceOptions, FaultPlan, serve, serve_socketcan
     from dime_cli.can.tcpbus import parse_channel
 
     plan = FaultPlan(fault, fault_after) if fault is not None else None
     desc = load_hand(hand)
     stop_at = time.perf_counter() + seconds if seconds > 0 else math.inf
     if interface == "socketcan":
-        final = _emulate_socketcan(desc, channel or "vcan0", plan, stop_at)
+        vcan = channel or "vcan0"
+        with live(Text("starting the emulated hand ..."), refresh_per_second=4) as view:
+            final = serve_socketcan(
+                hand,
+                vcan,
+                plan,
+                lambda: time.perf_counter() >= stop_at,
+                lambda emu: view.update(_emulator_table(emu, vcan)),
+            )
     else:
         host, port = parse_channel(channel or f"127.0.0.1:{DEFAULT_PORT}")
         with live(Text("starting the emulated hand ..."), refresh_per_second=4) as view:
@@ -281,33 +288,13 @@ def emulate(
                 view.update(_emulator_table(emu, hub.channel, hub.nodes))
 
             final = serve(DeviceOptions(hand, host, port, plan), ready, lambda: time.perf_counter() >= stop_at, tick)
-        if final.get("interrupted"):
-            interrupts.note()
+    if final.get("interrupted"):
+        interrupts.note()
     if log is not None:
         output_file(log).write_text(json.dumps(final, indent=2, default=str))
         console.print(f"counters and events -> {log}")
         if interrupts.interrupted():
             interrupts.note(str(log))
-
-
-def _emulate_socketcan(desc: object, channel: str, plan: object, stop_at: float) -> dict[str, object]:
-    from dime_cli.can.device import FaultPlan
-    from dime_cli.can.emulator import AllegroEmulator
-
-    assert plan is None or isinstance(plan, FaultPlan)
-    emu = AllegroEmulator(desc, interface="socketcan", channel=channel)  # type: ignore[arg-type]
-    servo_on_at = None
-    with emu, live(_emulator_table(emu, channel), refresh_per_second=4) as view, interrupts.ends_here():
-        while time.perf_counter() < stop_at:
-            time.sleep(0.05)
-            if plan is not None:
-                servo_on_at = servo_on_at or (time.perf_counter() if emu.servo_on else None)
-                if servo_on_at is not None and time.perf_counter() - servo_on_at >= plan.after:
-                    emu.inject(plan.fault)
-                    plan = None
-            view.update(_emulator_table(emu, channel))
-    counts = {"channel": channel, **emu.counts, "servo_on": emu.servo_on, "events": emu.events}
-    return {"interrupted": interrupts.interrupted(), **counts}
 
 
 def _emulator_table(emu: AllegroEmulator, channel: str, nodes: int | None = None) -> Table:
