@@ -145,9 +145,9 @@ def test_a_stalled_loop_is_stopped_by_the_watchdog_thread(rig: Callable[..., Rig
     r = rig()
     r.backend.start()
     r.run(0.3)
-    last_apply = time.time()
     # The loop stalls: nobody calls the backend any more. Only the watchdog thread can act.
     r.wait_stopped()
+    last_apply = r.backend.last_torque_sent  # the backend's own clock: this thread may be descheduled after run()
     off = assert_zero_then_off_and_nothing_after(r)
     assert off.timestamp - last_apply >= r.backend.config.loop_timeout  # never before the limit
     message = r"^CAN hand on tcp 127\.0\.0\.1:\d+: the control loop sent no torques for \d+ ms \(limit 100 ms\); "
