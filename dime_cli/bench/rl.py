@@ -1,6 +1,6 @@
 """``dime bench rl``: the cost of a learners' environment step against raw ``mj_step`` of the same scene, the same
-for the fingertip environment (IK at 30 Hz, 5 Hz actions) it replaces, and sampler throughput with 1, 2 and 4
-worker processes as a ratio to one.
+for the fingertip environment (IK at 30 Hz, 5 Hz actions) it replaces, and the throughput of RL sampling on the
+rollout runner with 1, 2 and 4 worker processes as a ratio to one.
 
 The raw baseline replays the physics states the environment went through: each recorded state is restored
 (``mj_setState``, full physics) and stepped as the backend steps it (``substeps`` mj_steps per control period), so
@@ -107,20 +107,20 @@ def _tip_env(task: str, steps: int, rng: np.random.Generator) -> tuple[float, fl
 
 
 def _throughput(task: str, workers: int, episodes: int) -> float:
-    """Episodes per second of the sampler with ``workers`` processes (1: serial), start-up excluded."""
+    """Episodes per second of RL sampling on the rollout runner with ``workers`` processes (1: serial), start-up
+    excluded."""
+    from dime_cli.learn.runner import make_runner
     from dime_cli.rl.env import RLEnvConfig
     from dime_cli.rl.evaluate import baseline_arrays
-    from dime_cli.rl.sampler import EpisodeRequest, make_sampler
+    from dime_cli.rl.sampler import sample
 
-    sampler = make_sampler(RLEnvConfig(task=task), workers)
-    try:
-        arrays = baseline_arrays("random")
-        sampler.run(arrays, [EpisodeRequest(i, i) for i in range(workers)])  # warm every worker
+    env = RLEnvConfig(task=task)
+    arrays = baseline_arrays("random")
+    with make_runner(workers) as runner:
+        sample(runner, env, arrays, [env.job(i, i) for i in range(workers)])  # warm every worker
         t = time.perf_counter()
-        sampler.run(arrays, [EpisodeRequest(100 + i, i) for i in range(episodes)])
+        sample(runner, env, arrays, [env.job(100 + i, i) for i in range(episodes)])
         return episodes / (time.perf_counter() - t)
-    finally:
-        sampler.close()
 
 
 def run(quick: bool = False, task: str = "flip") -> BenchReport:

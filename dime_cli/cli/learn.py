@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -14,6 +15,9 @@ from dime_cli.cli import options as o
 from dime_cli.console import plural, print_json, progress
 from dime_cli.console import stdout as console
 from dime_cli.errors import DimeError
+
+if TYPE_CHECKING:
+    from dime_cli.learn.runner import Runner
 
 
 def _progress() -> Progress:
@@ -212,7 +216,8 @@ def eval_(
     from dime_cli.tasks import resolve_task
 
     if policy.endswith(".npz") and is_rl_policy(Path(policy)):
-        _eval_rl(policy, task, trials, seed, as_json)
+        with make_runner(workers if trials > 1 else 1, ray_address) as runner:
+            _eval_rl(policy, task, trials, seed, as_json, runner)
         return
     base, options = resolve_task(task or "rotate")
     pol, hz = make_policy(policy, base, episode, data, action_hz)
@@ -268,15 +273,15 @@ def eval_(
         console.print(f"wrote {video}")
 
 
-def _eval_rl(policy: str, task: str | None, trials: int, seed: int, as_json: bool) -> None:
+def _eval_rl(policy: str, task: str | None, trials: int, seed: int, as_json: bool, runner: Runner) -> None:
     from dime_cli.rl.evaluate import evaluate_rl
 
     if as_json:
-        print_json(evaluate_rl(policy, task, trials, seed).to_dict())
+        print_json(evaluate_rl(policy, task, trials, seed, runner=runner).to_dict())
         return
     with _progress() as bar:
         job = bar.add_task(f"eval {policy}", total=trials, info="")
-        result = evaluate_rl(policy, task, trials, seed, lambda i, r: bar.update(job, completed=i + 1))
+        result = evaluate_rl(policy, task, trials, seed, lambda i, r: bar.update(job, completed=i + 1), runner=runner)
     lo, hi = result.interval
     console.print(
         f"{result.policy} on {result.task}: {result.successes}/{len(result.trials)} succeeded "

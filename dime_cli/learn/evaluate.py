@@ -189,7 +189,7 @@ def _filmed(
     try:
         for i in range(count):
             film.start(f"{sim.task_name} seed {seed + i}")
-            r = run_episode(sim, policy, seed + i)
+            r = run_episode(sim, policy, RolloutJob(sim.task_name, seed + i, sim.options, sim.sim_config))
             into.append(r.trial)
             # Go on briefly past the outcome (the hand holding where it is), for the video only.
             film.caption = f"{sim.task_name} seed {seed + i}  {r.trial.outcome.upper()} at {r.trial.time:.2f} s"

@@ -37,6 +37,12 @@ class Observation:
     """Name of the task being run (``rotate``, ``flip``, ``spin``); a policy refuses another task's observations."""
     image: np.ndarray | None = None
     """(H, W, 3) uint8 RGB robot image, for the visual learners; None when not rendered."""
+    joints: np.ndarray | None = None
+    """(16,) measured joint angles (rad, command order), which a real hand's encoders report (the RL policies
+    observe them); None where the source has none (recorded demonstrations)."""
+    object_quaternion: np.ndarray | None = None
+    """(4,) the object's orientation (w, x, y, z, world frame, exact: the RL policies' privileged input); None
+    where the source has none."""
 
     @property
     def fingertips(self) -> np.ndarray:
@@ -50,7 +56,8 @@ class Observation:
 
 
 class Policy(ABC):
-    """Maps observations to fingertip targets; trained for one task."""
+    """Maps observations to actions, trained for one task: fingertip targets (the imitation learners), or the
+    16 normalized joint targets of the RL policies (the rollout job's action space says which)."""
 
     kind: ClassVar[str]
     task: str
@@ -66,7 +73,7 @@ class Policy(ABC):
 
     @abstractmethod
     def act(self, observation: Observation) -> np.ndarray:
-        """The 4 fingertip targets (4, 3), wrist frame, metres."""
+        """The action: 4 fingertip targets (4, 3), wrist frame, metres (an RL policy: its (16,) joint targets)."""
 
     @abstractmethod
     def save(self, path: Path) -> None:
@@ -90,6 +97,15 @@ class Policy(ABC):
         if needs_image and observation.image is None:
             raise DimeError(f"this {self.kind} policy needs observation.image (a robot image); none was given")
         return state
+
+
+class StochasticPolicy(Policy):
+    """A policy that can also draw its action from a distribution (RL sampling): the rollout runner seeds the
+    generator per job, so a draw depends on the job alone; :meth:`Policy.act` stays the deterministic action."""
+
+    @abstractmethod
+    def sample(self, observation: Observation, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+        """(an action drawn with ``rng``, its log-probability log pi(a | s))."""
 
 
 POLICIES: Registry[type[Policy]] = Registry(

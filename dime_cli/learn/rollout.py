@@ -98,7 +98,14 @@ class TaskSim(HandLoop):
     def observe(self) -> Observation:
         """The observation a policy gets now (with a robot image when ``image_size`` > 0)."""
         size = self.sim_config.image_size
-        return Observation(self.state(), self.task_name, self.render(size) if size else None)
+        assert self.task is not None
+        return Observation(
+            self.state(),
+            self.task_name,
+            self.render(size) if size else None,
+            self.backend.read().q.copy(),  # the scene's hand: the loop runs on the simulated backend
+            self.data.xquat[self.task.body_id].copy(),
+        )
 
     def step(self, targets: np.ndarray | None = None, stop_on_done: bool = True) -> TaskStatus:  # type: ignore[override]
         """One policy action (see ``HandLoop.act``); without targets, one control period."""

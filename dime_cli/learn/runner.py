@@ -26,8 +26,34 @@ from typing import Any
 import numpy as np
 
 from dime_cli.errors import ConfigError, DimeError
-from dime_cli.learn.policy import Policy
+from dime_cli.learn.policy import Observation, Policy, StochasticPolicy
 from dime_cli.learn.rollout import SimConfig, TaskSim
+from dime_cli.tasks import TaskStatus
+
+
+class ActionSpace(ABC):
+    """How a policy's action moves the hand, and when an episode of such actions ends."""
+
+    @abstractmethod
+    def apply(self, sim: TaskSim, action: np.ndarray) -> TaskStatus:
+        """Run one action; the status after it, its ``success`` true if the task succeeded at any control period
+        of the action."""
+
+    @abstractmethod
+    def ends(self, steps: int, status: TaskStatus) -> bool:
+        """Whether the episode is over after ``steps`` actions, the last ending in ``status``."""
+
+
+@dataclass(frozen=True)
+class Fingertips(ActionSpace):
+    """The paper's action: 4 fingertip targets (wrist frame, m) streamed to the IK over one action period
+    (``TaskSim.step``); an episode ends at success, a drop or the task's time limit."""
+
+    def apply(self, sim: TaskSim, action: np.ndarray) -> TaskStatus:
+        return sim.step(np.asarray(action, dtype=np.float64).reshape(4, 3))
+
+    def ends(self, steps: int, status: TaskStatus) -> bool:
+        return status.done
 
 
 @dataclass(frozen=True)
@@ -44,6 +70,11 @@ class RolloutJob:
     """How the task is simulated (action rate, tracker or privileged, images)."""
     trajectory: bool = False
     """Also return every step's observation, action and reward (RL sampling)."""
+    space: ActionSpace = field(default_factory=Fingertips)
+    """What the policy's actions are and when the episode ends (RL: ``dime_cli.rl.env.JointTargets``)."""
+    noise_seed: int | None = None
+    """Seed of a :class:`StochasticPolicy`'s draws (RL sampling: a generator seeded by this job alone, so a draw
+    does not depend on the runner); None: the policy's deterministic action (a Gaussian policy's mean)."""
 
 
 @dataclass
@@ -53,7 +84,7 @@ class TrialResult:
     seed: int
     """Reset seed."""
     outcome: str
-    """success, dropped or timeout."""
+    """success (at any action of the episode), dropped or timeout (how it ended otherwise)."""
     time: float
     """Seconds until the episode ended (s)."""
     angle_deg: float
@@ -66,12 +97,19 @@ class Trajectory:
 
     states: np.ndarray
     """(T, 15) the observed states the policy acted on."""
+    joints: np.ndarray
+    """(T, 16) the measured joint angles it observed (rad)."""
+    quaternions: np.ndarray
+    """(T, 4) the object orientations it observed (w, x, y, z)."""
     actions: np.ndarray
-    """(T, 12) the fingertip targets it returned."""
+    """(T, A) the actions it returned (fingertip targets, A = 12; joint targets, A = 16), as drawn (an action space
+    clips them where it must)."""
+    log_probs: np.ndarray | None
+    """(T,) log pi(a | s) of each drawn action (jobs with a ``noise_seed``); None for deterministic actions."""
     rewards: np.ndarray
     """(T,) the task's total reward after each step."""
     terms: dict[str, np.ndarray]
-    """Each named reward term (T,)."""
+    """Each named reward term (T,), ``total`` among them."""
 
 
 @dataclass
@@ -95,46 +133,68 @@ def _sim_for(job: RolloutJob) -> TaskSim:
     return _SIMS[key]
 
 
-def run_episode(
-    sim: TaskSim, policy: Policy, seed: int, trajectory: bool = False, on_step: Callable[[TaskSim], None] | None = None
-) -> RolloutResult:
-    """One seeded episode of ``policy`` in ``sim`` until success, a drop or the time limit."""
-    obs = sim.reset(seed)
+def _actor(policy: Policy, noise_seed: int | None) -> Callable[[Observation], tuple[np.ndarray, float]]:
+    """(action, log-prob) of an observation: the policy's own action, or a draw seeded by the job."""
+    if noise_seed is None:
+        return lambda obs: (np.asarray(policy.act(obs), dtype=np.float64), np.nan)
+    if not isinstance(policy, StochasticPolicy):
+        raise ConfigError(
+            f"a {policy.kind} policy acts deterministically: a job with a noise_seed needs a stochastic policy"
+        )
+    rng = np.random.default_rng(noise_seed)
+    return lambda obs: policy.sample(obs, rng)
+
+
+def run_episode(sim: TaskSim, policy: Policy, job: RolloutJob) -> RolloutResult:
+    """One seeded episode of ``policy`` in ``sim``, until the job's action space ends it."""
+    obs = sim.reset(job.seed)
     policy.reset()
-    states: list[np.ndarray] = []
+    act = _actor(policy, job.noise_seed)
+    seen: list[Observation] = []
     actions: list[np.ndarray] = []
+    log_probs: list[float] = []
     terms: list[dict[str, float]] = []
+    steps, succeeded = 0, False
     while True:
-        action = np.asarray(policy.act(obs), dtype=np.float64).reshape(4, 3)
-        status = sim.step(action)
-        if trajectory:
-            states.append(np.asarray(obs.state, dtype=np.float64))
-            actions.append(action.reshape(12))
+        action, log_prob = act(obs)
+        status = job.space.apply(sim, action)
+        steps += 1
+        succeeded = succeeded or status.success
+        if job.trajectory:
+            seen.append(obs)
+            actions.append(action.reshape(-1))
+            log_probs.append(log_prob)
             terms.append(status.rewards)
-        if on_step is not None:
-            on_step(sim)
-        if status.done:
+        if job.space.ends(steps, status):
             break
         obs = sim.observe()
-    outcome = "success" if status.success else "dropped" if status.dropped else "timeout"
-    trial = TrialResult(seed, outcome, round(status.time, 3), round(float(np.degrees(status.state.angle)), 2))
-    if not trajectory:
+    outcome = "success" if succeeded else "dropped" if status.dropped else "timeout"
+    trial = TrialResult(job.seed, outcome, round(status.time, 3), round(float(np.degrees(status.state.angle)), 2))
+    if not job.trajectory:
         return RolloutResult(trial)
-    names = list(terms[0])
-    return RolloutResult(
-        trial,
-        Trajectory(
-            np.stack(states),
-            np.stack(actions),
-            np.array([t["total"] for t in terms]),
-            {n: np.array([t[n] for t in terms]) for n in names},
-        ),
+    return RolloutResult(trial, _trajectory(seen, actions, log_probs if job.noise_seed is not None else None, terms))
+
+
+def _trajectory(
+    seen: list[Observation], actions: list[np.ndarray], log_probs: list[float] | None, terms: list[dict[str, float]]
+) -> Trajectory:
+    def rows(part: Callable[[Observation], np.ndarray | None]) -> np.ndarray:
+        return np.stack([np.asarray(part(o), dtype=np.float64) for o in seen])
+
+    return Trajectory(
+        rows(lambda o: o.state),
+        rows(lambda o: o.joints),
+        rows(lambda o: o.object_quaternion),
+        np.stack(actions),
+        None if log_probs is None else np.array(log_probs),
+        np.array([t["total"] for t in terms]),
+        {n: np.array([t[n] for t in terms]) for n in terms[0]},
     )
 
 
 def run_job(policy: Policy, job: RolloutJob) -> RolloutResult:
     """Run one job in this process (what every runner calls, wherever it runs)."""
-    return run_episode(_sim_for(job), policy, job.seed, job.trajectory)
+    return run_episode(_sim_for(job), policy, job)
 
 
 class Runner(ABC):

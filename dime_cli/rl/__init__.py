@@ -2,7 +2,8 @@
 
 ``env`` is the learners' environment (joint targets at 10 Hz, fixed horizon), ``demos`` turns recorded episodes
 into that space, ``gaussian`` the Gaussian MLP policy, ``npg`` conjugate gradient and the natural-gradient step,
-``dapg`` the augmented update, ``sampler`` runs episodes serially or in processes, ``ppo`` wraps
+``dapg`` the augmented update, ``sampler`` samples episodes on the rollout runner (``dime_cli.learn.runner``:
+serially, in processes or on Ray), ``arrays`` the numpy policy the runner runs, ``ppo`` wraps
 Stable-Baselines3, ``run`` writes CSVs, checkpoints and resumes, ``curves`` draws Fig. 5 and ``bench`` times it.
 Why the action space is joint targets: docs/rl.md.
 """

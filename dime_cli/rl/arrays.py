@@ -1,8 +1,24 @@
-"""The numpy forward pass of the Gaussian MLP policy: what the samplers run (no torch in the workers)."""
+"""The Gaussian MLP policy in numpy, from its arrays: what the rollout runner's workers run (no torch there).
+
+:class:`GaussianPolicy` is a :class:`~dime_cli.learn.policy.StochasticPolicy` over the learners' 35-d observation
+and 16 joint targets: :meth:`GaussianPolicy.act` is the mean action (evaluation), :meth:`GaussianPolicy.sample` a
+draw from N(mean, exp(log_std)^2) with the job's generator and its log-probability (RL sampling).
+"""
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
+from typing import Any
+
 import numpy as np
+
+from dime_cli.errors import ConfigError
+from dime_cli.learn.policy import Observation, StochasticPolicy, read_npz, save_npz
+from dime_cli.rl.env import observed
+
+KIND = "rl"
+"""Policy-file kind of every RL policy."""
 
 
 def numpy_mean(arrays: dict[str, np.ndarray], obs: np.ndarray) -> np.ndarray:
@@ -14,3 +30,45 @@ def numpy_mean(arrays: dict[str, np.ndarray], obs: np.ndarray) -> np.ndarray:
         if i < n - 1:
             x = np.tanh(x)
     return x
+
+
+class GaussianPolicy(StochasticPolicy):
+    """mean = MLP_tanh(obs) from ``w0, b0, w1, b1, ...``; action ~ N(mean, exp(log_std)^2) (see the module)."""
+
+    kind = KIND
+
+    def __init__(self, task: str, arrays: dict[str, np.ndarray], config: dict[str, Any] | None = None) -> None:
+        self.task = task
+        self.arrays = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()}
+        self.config = dict(config or {})
+        """The policy file's config: ``method`` and the ``env`` (RLEnvConfig fields) it acts in."""
+        self._std = np.exp(self.arrays["log_std"])
+
+    def reset(self) -> None:
+        """Nothing to forget: the policy is memoryless."""
+
+    def act(self, observation: Observation) -> np.ndarray:
+        """The mean action (16,) of an observation."""
+        self.check(observation)
+        return numpy_mean(self.arrays, observed(observation))
+
+    def sample(self, observation: Observation, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+        """A draw mean + std * z (z from ``rng``) and its log-probability."""
+        mean = self.act(observation)
+        z = rng.standard_normal(mean.shape)
+        log_std = self.arrays["log_std"]
+        log_prob = -0.5 * float(z @ z) - float(log_std.sum()) - 0.5 * len(z) * math.log(2 * math.pi)
+        return mean + self._std * z, log_prob
+
+    def save(self, path: Path) -> None:
+        """Write the policy file (kind ``rl``): the arrays and the environment it acts in."""
+        save_npz(path, KIND, self.task, self.config, self.arrays)
+
+    @classmethod
+    def load(cls, path: Path) -> GaussianPolicy:
+        """Read an RL policy file; any other file is a one-line error."""
+        meta, arrays = read_npz(path, KIND)
+        config = meta.get("config", {})
+        if "env" not in config or "log_std" not in arrays:
+            raise ConfigError(f"{path}: an 'rl' policy file without its environment or log_std")
+        return cls(str(meta["task"]), arrays, config)

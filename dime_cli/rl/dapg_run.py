@@ -9,9 +9,10 @@ import numpy as np
 
 from dime_cli.errors import ConfigError
 from dime_cli.learn.nets import torch
+from dime_cli.learn.runner import Runner, make_runner
 from dime_cli.rl.dapg import DAPGConfig, ValueBaseline, behaviour_clone, dapg_update
 from dime_cli.rl.demos import bundled_demos, load_joint_demos
-from dime_cli.rl.env import ACTION_DIM, OBS_DIM, episode_seed
+from dime_cli.rl.env import ACTION_DIM, OBS_DIM, RLEnvConfig, episode_seed
 from dime_cli.rl.gaussian import GaussianMLP, save_policy
 from dime_cli.rl.run import (
     TRAINERS,
@@ -24,7 +25,7 @@ from dime_cli.rl.run import (
     summarize,
     wall_clock,
 )
-from dime_cli.rl.sampler import EpisodeRequest, Sampler, make_sampler
+from dime_cli.rl.sampler import evaluation_jobs, sample
 
 
 def dapg_config(config: RunConfig) -> DAPGConfig:
@@ -38,9 +39,9 @@ def dapg_config(config: RunConfig) -> DAPGConfig:
     return algo
 
 
-def evaluate_arrays(sampler: Sampler, arrays: dict[str, np.ndarray], n: int) -> dict[str, float]:
+def evaluate_arrays(runner: Runner, env: RLEnvConfig, arrays: dict[str, np.ndarray], n: int) -> dict[str, float]:
     """Deterministic (mean-action) episodes on the held-out reset seeds 0 .. n-1."""
-    return summarize(sampler.run(arrays, [EpisodeRequest(i, 0, True) for i in range(n)]))
+    return summarize(sample(runner, env, arrays, evaluation_jobs(env, n)))
 
 
 @TRAINERS.register("npg")
@@ -50,7 +51,7 @@ def train_dapg_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pr
     algo = dapg_config(config)
     env_cfg = config.env
     horizon = env_cfg.steps
-    sampler = make_sampler(env_cfg, config.workers, config.ray_address)
+    runner = make_runner(config.workers, config.ray_address)
     try:
         policy = GaussianMLP(OBS_DIM, ACTION_DIM, algo.hidden, 0.0, seed=seed)
         baseline = ValueBaseline(OBS_DIM, algo, seed=seed)
@@ -76,21 +77,21 @@ def train_dapg_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pr
             policy.load_state_dict(state["policy"])
             baseline.load_state(state["baseline"])
             iteration, env_steps, episodes, wall = (state[k] for k in ("iteration", "env_steps", "episodes", "wall"))
-        terms = list(evaluate_arrays(sampler, policy.arrays(), 1))
+        terms = list(evaluate_arrays(runner, env_cfg, policy.arrays(), 1))
         terms = [t[len("reward_") :] for t in terms if t.startswith("reward_")]
         log = CsvLog(folder / "progress.csv", terms, iteration if state is not None else None)
         if state is None:  # row 0: the starting policy (BC for DAPG), before any RL step
-            start_ev = evaluate_arrays(sampler, policy.arrays(), config.eval_episodes)
+            start_ev = evaluate_arrays(runner, env_cfg, policy.arrays(), config.eval_episodes)
             log.append(progress_row(0, 0, 0, None, start_ev, wall, terms))
         policy_path = folder / "policy.npz"
         while env_steps < config.steps:
             start = wall_clock()
             k = iteration
-            reqs = [
-                EpisodeRequest(episode_seed(seed, episodes + i), (seed * 7919 + episodes + i) % 2**32)
+            jobs = [
+                env_cfg.job(episode_seed(seed, episodes + i), (seed * 7919 + episodes + i) % 2**32)
                 for i in range(algo.episodes_per_iter)
             ]
-            batch = sampler.run(policy.arrays(), reqs)
+            batch = sample(runner, env_cfg, policy.arrays(), jobs)
             rng = np.random.default_rng([seed, k])
             dapg_update(policy, baseline, batch, demos, k, algo, horizon, rng)
             iteration += 1
@@ -98,7 +99,7 @@ def train_dapg_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pr
             env_steps += sum(len(e["rewards"]) for e in batch)
             ev: dict[str, float] | None = None
             if iteration % config.eval_every == 0 or env_steps >= config.steps:
-                ev = evaluate_arrays(sampler, policy.arrays(), config.eval_episodes)
+                ev = evaluate_arrays(runner, env_cfg, policy.arrays(), config.eval_episodes)
             wall += wall_clock() - start
             row = progress_row(iteration, env_steps, episodes, summarize(batch), ev, wall, terms)
             log.append(row)
@@ -120,7 +121,7 @@ def train_dapg_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pr
             save_policy(policy_path, policy.arrays(), _env_dict(config), config.method)
         return policy_path
     finally:
-        sampler.close()
+        runner.close()
 
 
 def _env_dict(config: RunConfig) -> dict[str, Any]:

@@ -13,13 +13,18 @@ at its end (named terms in ``info['terms']``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from dime_cli.errors import ConfigError
+from dime_cli.errors import ConfigError, DimeError
 from dime_cli.learn.extra import require
+from dime_cli.learn.policy import Observation
+from dime_cli.learn.rollout import SimConfig, TaskSim
+from dime_cli.learn.runner import ActionSpace, RolloutJob
+from dime_cli.rates import steps_per
+from dime_cli.tasks import TaskStatus
 
 gym = require("gymnasium")
 
@@ -63,6 +68,65 @@ class RLEnvConfig:
         """Policy steps per episode."""
         return max(1, round(self.horizon * self.action_hz))
 
+    @property
+    def sim(self) -> SimConfig:
+        """How the task is simulated: joint goals held for the whole action period (no target streaming)."""
+        return SimConfig(action_hz=self.action_hz, stream_hz=0.0)
+
+    def job(self, seed: int, noise_seed: int | None = None) -> RolloutJob:
+        """The rollout job of one episode in this environment (``noise_seed``: sampled actions; None: the mean)."""
+        return RolloutJob(
+            self.task,
+            int(seed),
+            dict(self.task_options),
+            self.sim,
+            True,
+            JointTargets(self.steps),
+            None if noise_seed is None else int(noise_seed),
+        )
+
+
+def observation_vector(state: np.ndarray, joints: np.ndarray, quaternion: np.ndarray) -> np.ndarray:
+    """The learners' observation (see OBS_DIM), float32, of one step's 15-d state, joint angles and object
+    quaternion, or of (T, ...) rows of them."""
+    parts = [np.asarray(state, dtype=np.float64) * POSITION_SCALE, joints, quaternion]
+    return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
+def observed(obs: Observation) -> np.ndarray:
+    """The learners' observation of what :class:`TaskSim` shows a policy."""
+    if obs.joints is None or obs.object_quaternion is None:
+        raise DimeError("an RL policy observes the joint angles and the object quaternion; this observation has none")
+    return observation_vector(obs.state, obs.joints, obs.object_quaternion)
+
+
+def goal_from_action(sim: TaskSim, action: np.ndarray) -> np.ndarray:
+    """Joint goal (16, rad) of a normalized action in ``sim`` (see the module docstring)."""
+    posture, lo, hi = sim.posture, sim.controller.lower, sim.controller.upper
+    a = np.clip(np.asarray(action, dtype=np.float64).reshape(ACTION_DIM), -1.0, 1.0)
+    up, down = np.maximum(hi - posture, 1e-6), np.maximum(posture - lo, 1e-6)
+    return np.clip(posture + np.where(a >= 0, a * up, a * down), lo, hi)
+
+
+@dataclass(frozen=True)
+class JointTargets(ActionSpace):
+    """The learners' action space on the rollout runner: a normalized joint goal held for one action period (the
+    task judged every control period), ``steps`` actions an episode whatever happens."""
+
+    steps: int
+    """Policy steps per episode."""
+
+    def apply(self, sim: TaskSim, action: np.ndarray) -> TaskStatus:
+        sim.set_joint_targets(goal_from_action(sim, action))
+        succeeded = False
+        for _ in range(steps_per(sim.config.action_hz)):
+            status = sim.step()  # one control period, the task judged after it
+            succeeded = succeeded or status.success
+        return replace(status, success=succeeded)
+
+    def ends(self, steps: int, status: TaskStatus) -> bool:
+        return steps >= self.steps
+
 
 def episode_seed(base: int, index: int) -> int:
     """The reset seed of training episode ``index`` of run seed ``base``: never below 10**6, so the evaluation
@@ -76,20 +140,15 @@ class JointTargetEnv(gym.Env):  # type: ignore[name-defined]
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, config: RLEnvConfig | None = None, render_mode: str | None = None, **overrides: Any) -> None:
-        from dime_cli.learn.rollout import SimConfig, TaskSim
-
         self.config = config or RLEnvConfig(**overrides)
         c = self.config
-        self.sim = TaskSim(c.task, c.task_options, SimConfig(action_hz=c.action_hz, stream_hz=0.0))
+        self.sim = TaskSim(c.task, c.task_options, c.sim)
+        self.space = JointTargets(c.steps)
+        self.period_steps = steps_per(c.action_hz)
+        """Control periods per action."""
         self.render_mode = render_mode
         self.posture = self.sim.posture
-        assert self.sim.task is not None
-        self.body_id = self.sim.task.body_id
-        lo, hi = self.sim.controller.lower, self.sim.controller.upper
-        self.lower, self.upper = lo, hi
-        self.up = np.maximum(hi - self.posture, 1e-6)
-        self.down = np.maximum(self.posture - lo, 1e-6)
-        self.period_steps = round(300.0 / c.action_hz)
+        self.lower, self.upper = self.sim.controller.lower, self.sim.controller.upper
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
         self.base_seed = 0
@@ -106,50 +165,46 @@ class JointTargetEnv(gym.Env):  # type: ignore[name-defined]
     # ---- the action map ----
     def goal_from_action(self, action: np.ndarray) -> np.ndarray:
         """Joint goal (16, rad) of a normalized action."""
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(ACTION_DIM), -1.0, 1.0)
-        return np.clip(self.posture + np.where(a >= 0, a * self.up, a * self.down), self.lower, self.upper)
+        return goal_from_action(self.sim, action)
 
     def action_from_goal(self, q: np.ndarray) -> np.ndarray:
         """The normalized action whose goal is ``q`` (clipped to [-1, 1])."""
+        up = np.maximum(self.upper - self.posture, 1e-6)
+        down = np.maximum(self.posture - self.lower, 1e-6)
         dq = np.asarray(q, dtype=np.float64) - self.posture
-        return np.clip(np.where(dq >= 0, dq / self.up, dq / self.down), -1.0, 1.0)
+        return np.clip(np.where(dq >= 0, dq / up, dq / down), -1.0, 1.0)
 
     # ---- gymnasium ----
     def observe(self) -> np.ndarray:
-        """The 35-d observation now."""
-        sim = self.sim
-        q = sim.backend.read().q  # the scene's hand: the loop runs on the simulated backend
-        quat = sim.data.xquat[self.body_id]
-        return np.concatenate([sim.state() * POSITION_SCALE, q, quat]).astype(np.float32)
+        """The 35-d observation now (one tracker report)."""
+        return observed(self.sim.observe())
 
     def seed_training(self, base: int, episode_index: int = 0) -> None:
         """Seed the training-episode sequence (resets without a seed draw episode_seed(base, k), k = 0, 1, ...)."""
         self.base_seed, self.episode_index = int(base), int(episode_index)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
-        """Reset with ``seed`` (an evaluation episode) or the next training seed; the hand settles first."""
+        """Reset with ``seed`` (an evaluation episode) or the next training seed; the hand settles first. The
+        episode is the rollout runner's of the same seed (``RLEnvConfig.job``)."""
         super().reset(seed=seed)
         if seed is None or self.sequence_only:
             seed = episode_seed(self.base_seed, self.episode_index)
             self.episode_index += 1
-        self.sim.reset(int(seed))
+        obs = observed(self.sim.reset(int(seed)))
         self._t, self._succeeded, self._return = 0, False, 0.0
         self._terms = {}
-        return self.observe(), {"seed": int(seed)}
+        return obs, {"seed": int(seed)}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Hold the goal of ``action`` for one action period; truncated at the horizon, never terminated."""
-        sim = self.sim
-        sim.set_joint_targets(self.goal_from_action(action))
-        for _ in range(self.period_steps):
-            status = sim.step()  # one control period, the task judged after it
-            self._succeeded = self._succeeded or status.success
+        status = self.space.apply(self.sim, action)
+        self._succeeded = self._succeeded or status.success
         self._t += 1
         reward = float(status.rewards["total"])
         self._return += reward
         for k, v in status.rewards.items():
             self._terms[k] = self._terms.get(k, 0.0) + float(v)
-        truncated = self._t >= self.config.steps
+        truncated = self.space.ends(self._t, status)
         info: dict[str, Any] = {"terms": dict(status.rewards), "success": bool(status.success)}
         if truncated:
             info["episode_summary"] = {

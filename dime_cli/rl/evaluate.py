@@ -12,9 +12,9 @@ import numpy as np
 from dime_cli.errors import DimeError
 from dime_cli.learn.evaluate import EvalResult, TrialResult
 from dime_cli.learn.policy import read_npz
-from dime_cli.rl.env import ACTION_DIM, OBS_DIM, JointTargetEnv, RLEnvConfig
-from dime_cli.rl.gaussian import KIND, load_policy_arrays
-from dime_cli.rl.sampler import EpisodeRequest, run_episode
+from dime_cli.learn.runner import RolloutResult, Runner, SerialRunner
+from dime_cli.rl.arrays import KIND, GaussianPolicy
+from dime_cli.rl.env import ACTION_DIM, OBS_DIM, RLEnvConfig
 
 
 def is_rl_policy(path: Path) -> bool:
@@ -42,37 +42,36 @@ def evaluate_rl(
     seed: int = 0,
     progress: Callable[[int, TrialResult], None] | None = None,
     env_overrides: dict[str, Any] | None = None,
+    runner: Runner | None = None,
 ) -> EvalResult:
-    """Run ``trials`` episodes (reset seeds seed, seed+1, ...) of an RL policy file, or of the baseline ``hold``
-    or ``random`` (then ``task`` names the task), acting with the policy's mean."""
+    """Run ``trials`` episodes (reset seeds seed, seed+1, ...) of an RL policy file, acting with the policy's mean,
+    or of the baseline ``hold`` or ``random`` (then ``task`` names the task), on ``runner`` (default: this
+    process; every runner gives the same trials)."""
     if trials < 1:
         raise DimeError(f"--trials: expected at least 1, got {trials}")
     if str(policy) in ("hold", "random"):
         if task is None:
             raise DimeError(f"--task: the {policy} baseline needs a task")
         env_cfg, arrays, kind = RLEnvConfig(task=task), baseline_arrays(str(policy)), str(policy)
-        deterministic = kind == "hold"
+        sampled = kind == "random"
     else:
-        config, arrays = load_policy_arrays(Path(policy))
-        env_cfg, kind, deterministic = RLEnvConfig(**config["env"]), f"rl:{config.get('method', '?')}", True
+        loaded = GaussianPolicy.load(Path(policy))
+        config, arrays = loaded.config, loaded.arrays
+        env_cfg, kind, sampled = RLEnvConfig(**config["env"]), f"rl:{config.get('method', '?')}", False
         if task is not None and task != env_cfg.task:
             raise DimeError(f"{policy}: this policy was trained for task '{env_cfg.task}', not '{task}'")
     for k, v in (env_overrides or {}).items():
         setattr(env_cfg, k, v)
-    env = JointTargetEnv(env_cfg)
+    jobs = [env_cfg.job(seed + i, seed + i if sampled else None) for i in range(trials)]
     result = EvalResult(env_cfg.task, dict(env_cfg.task_options), kind)
-    try:
-        for i in range(trials):
-            ep = run_episode(env, arrays, EpisodeRequest(seed + i, seed + i, deterministic))
-            outcome = "success" if ep["success"] else "dropped" if ep["dropped"] else "timeout"
-            status = env.sim.status
-            assert status is not None
-            trial = TrialResult(
-                seed + i, outcome, round(status.time, 3), round(float(np.degrees(status.state.angle)), 2)
-            )
-            result.trials.append(trial)
-            if progress is not None:
-                progress(i, trial)
-    finally:
-        env.close()
+    finished = 0
+
+    def tick(_: int, r: RolloutResult) -> None:  # jobs finish in any order: report how many have
+        nonlocal finished
+        finished += 1
+        if progress is not None:
+            progress(finished - 1, r.trial)
+
+    pol = GaussianPolicy(env_cfg.task, arrays)
+    result.trials.extend(r.trial for r in (runner or SerialRunner()).run(pol, jobs, tick))
     return result

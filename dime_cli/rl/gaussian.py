@@ -2,7 +2,8 @@
 action dimension (state independent), as in mjrl's ``MLP`` and Stable-Baselines3's ``MlpPolicy``.
 
 The same arrays (``w0, b0, w1, b1, ..., log_std``) drive a torch module for the gradients and a numpy forward pass
-for the samplers (float64: the samplers need no torch and give the same actions in any process). A trained policy is
+for the rollout runner (:class:`~dime_cli.rl.arrays.GaussianPolicy`, float64: its workers need no torch and give
+the same actions in any process). A trained policy is
 one ``.npz`` policy file of kind ``rl`` (``dime_cli.learn.policy`` format); ``dime eval`` runs it in the learners'
 environment.
 """
@@ -15,14 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from dime_cli.errors import ConfigError
 from dime_cli.learn.nets import torch
-from dime_cli.learn.policy import read_npz, save_npz
-from dime_cli.rl.arrays import numpy_mean  # noqa: F401  (re-exported: the policy's numpy forward pass)
+from dime_cli.rl.arrays import KIND, GaussianPolicy, numpy_mean  # noqa: F401  (re-exported: the numpy side)
 
 nn = torch.nn
-KIND = "rl"
-"""Policy-file kind of every RL policy."""
 
 
 class GaussianMLP(nn.Module):  # type: ignore[name-defined]
@@ -100,13 +97,10 @@ class GaussianMLP(nn.Module):  # type: ignore[name-defined]
 
 def save_policy(path: Path, arrays: dict[str, np.ndarray], env_config: dict[str, Any], method: str) -> None:
     """Write an RL policy file (kind ``rl``): its arrays and the environment it acts in."""
-    save_npz(path, KIND, str(env_config["task"]), {"method": method, "env": env_config}, arrays)
+    GaussianPolicy(str(env_config["task"]), arrays, {"method": method, "env": env_config}).save(path)
 
 
 def load_policy_arrays(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """(config, arrays) of an RL policy file; any other file is a one-line error."""
-    meta, arrays = read_npz(path, KIND)
-    config = meta.get("config", {})
-    if "env" not in config or "log_std" not in arrays:
-        raise ConfigError(f"{path}: an 'rl' policy file without its environment or log_std")
-    return config, arrays
+    policy = GaussianPolicy.load(path)
+    return policy.config, policy.arrays

@@ -3,9 +3,11 @@
 Each iteration is one ``learn`` call of ``n_envs x episodes_per_env`` whole episodes (the environment's episodes
 have a fixed length, so every rollout ends on an episode boundary); after it the run evaluates the mean action on
 the held-out seeds, logs, and checkpoints the model (``ppo.zip``), the torch and numpy generators and each
-environment's episode counter, which is all ``--resume`` needs to continue bit for bit. The environments run in
-this process (``workers`` 1) or in ``workers`` subprocesses (SubprocVecEnv); the number of environments, not the
-number of processes, shapes the run, so both give the same numbers.
+environment's episode counter, which is all ``--resume`` needs to continue bit for bit. PPO's training rollouts
+are Stable-Baselines3's own (its ``learn`` steps a vector env in lockstep and keeps the rollout buffer; they stay
+there, so the algorithm is SB3's untouched): in this process (``workers`` 1) or in ``workers`` subprocesses
+(SubprocVecEnv); the number of environments, not the number of processes, shapes the run, so both give the same
+numbers. The evaluations run on the rollout runner (:mod:`dime_cli.rl.sampler`), as DAPG's do.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 
 from dime_cli.errors import ConfigError, DimeError
 from dime_cli.learn.nets import torch
+from dime_cli.learn.runner import make_runner
 from dime_cli.rl.env import JointTargetEnv, RLEnvConfig
 from dime_cli.rl.run import (
     TRAINERS,
@@ -31,7 +34,7 @@ from dime_cli.rl.run import (
     summarize,
     wall_clock,
 )
-from dime_cli.rl.sampler import EpisodeRequest, SerialSampler
+from dime_cli.rl.sampler import evaluation_jobs, sample
 
 
 @dataclass
@@ -170,7 +173,7 @@ def train_ppo_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pro
     horizon = env_cfg.steps
     n_steps = algo.episodes_per_env * horizon
     vec = _vec_env(env_cfg, algo.n_envs, seed, config.workers)
-    evaluator = SerialSampler(env_cfg)
+    runner = make_runner(config.workers)  # the evaluations run on the rollout runner
     try:
         ckpt_path, zip_path = folder / "checkpoint.pt", folder / "ppo.zip"
         state = load_checkpoint(ckpt_path) if resume and ckpt_path.is_file() else None
@@ -211,12 +214,12 @@ def train_ppo_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pro
             for i, index in enumerate(state["episode_index"]):
                 vec.env_method("seed_training", seed * 100 + i, int(index), indices=[i])
             iteration, env_steps, episodes, wall = (state[k] for k in ("iteration", "env_steps", "episodes", "wall"))
-        probe = summarize(evaluator.run(sb3_arrays(model), [EpisodeRequest(0, 0, True)]))
+        probe = summarize(sample(runner, env_cfg, sb3_arrays(model), evaluation_jobs(env_cfg, 1)))
         terms = [t[len("reward_") :] for t in probe if t.startswith("reward_")]
         log = CsvLog(folder / "progress.csv", terms, iteration if state is not None else None)
         if state is None:
             start_ev = summarize(
-                evaluator.run(sb3_arrays(model), [EpisodeRequest(i, 0, True) for i in range(config.eval_episodes)])
+                sample(runner, env_cfg, sb3_arrays(model), evaluation_jobs(env_cfg, config.eval_episodes))
             )
             log.append(progress_row(0, 0, 0, None, start_ev, wall, terms))
         sink = _Episodes()
@@ -233,8 +236,7 @@ def train_ppo_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pro
             arrays = sb3_arrays(model)
             ev: dict[str, float] | None = None
             if iteration % config.eval_every == 0 or env_steps >= config.steps:
-                reqs = [EpisodeRequest(i, 0, True) for i in range(config.eval_episodes)]
-                ev = summarize(evaluator.run(arrays, reqs))
+                ev = summarize(sample(runner, env_cfg, arrays, evaluation_jobs(env_cfg, config.eval_episodes)))
             wall += wall_clock() - start
             row = progress_row(iteration, env_steps, episodes, summarize(sink.items), ev, wall, terms)
             log.append(row)
@@ -260,4 +262,4 @@ def train_ppo_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pro
         return policy_path
     finally:
         vec.close()
-        evaluator.close()
+        runner.close()
