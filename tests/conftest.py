@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -27,3 +28,13 @@ def hand():
     from dime_cli.hand import load_hand
 
     return load_hand("allegro_right")
+
+
+@pytest.fixture(scope="session")
+def local_ray() -> Iterator[str]:
+    """One local Ray (2 CPUs) for every Ray test of the session: starting Ray is most of a Ray test's time, and a
+    ``RayRunner("local")`` joins the Ray already started. Skips with a reason where ``ray`` is not installed."""
+    ray = pytest.importorskip("ray", reason="ray is not installed (the ray extra)")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield "local"
+    ray.shutdown()

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
-import pytest
 
 from dime_cli.learn.baselines import RandomPolicy
 from dime_cli.learn.rollout import SimConfig
@@ -62,11 +59,10 @@ def test_make_runner_picks_serial_for_one_worker() -> None:
     assert isinstance(make_runner(2), ProcessRunner)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed (the ray extra)")
-def test_ray_returns_the_serial_results() -> None:
+def test_ray_returns_the_serial_results(local_ray: str) -> None:
     from dime_cli.learn.runner import RayRunner
 
     jobs = _jobs([21, 22])
     serial = SerialRunner().run(_policy(), jobs)
-    with RayRunner("local", workers=2) as runner:
+    with RayRunner(local_ray, workers=2) as runner:
         _same(serial, runner.run(_policy(), jobs))

@@ -4,7 +4,6 @@ rollout runner (DAPG's bit-for-bit resume is tested through the CLI in test_rl_c
 from __future__ import annotations
 
 import csv
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -51,19 +50,14 @@ def test_parse_seeds() -> None:
         RunConfig("sac", TINY, 1, [0])
 
 
-RUNNERS = [
-    {"workers": 2},
-    pytest.param(
-        {"ray_address": "local", "workers": 2},
-        marks=pytest.mark.skipif(
-            importlib.util.find_spec("ray") is None, reason="ray is not installed (the ray extra)"
-        ),
-    ),
-]
+@pytest.mark.parametrize("where", ["process", "ray"])
+def test_one_seed_gives_one_dapg_run_on_every_runner(
+    where: str, tmp_path: Path, request: pytest.FixtureRequest
+) -> None:
+    runner = (
+        {"workers": 2} if where == "process" else {"workers": 2, "ray_address": request.getfixturevalue("local_ray")}
+    )
 
-
-@pytest.mark.parametrize("where", RUNNERS, ids=["process", "ray"])
-def test_one_seed_gives_one_dapg_run_on_every_runner(where: dict, tmp_path: Path) -> None:
     def run(name: str, **runner: object) -> tuple[list[dict[str, str]], dict[str, np.ndarray]]:
         config = RunConfig("dapg", TINY, steps=12, seeds=[2], demos=1, eval_episodes=2, **runner)  # type: ignore[arg-type]
         config.algo = {"episodes_per_iter": 2, "bc_epochs": 2}
@@ -72,6 +66,6 @@ def test_one_seed_gives_one_dapg_run_on_every_runner(where: dict, tmp_path: Path
             return _rows(tmp_path / name / "seed_2"), {k: f[k] for k in f.files if k != "meta"}
 
     serial_rows, serial_policy = run("serial")
-    rows, policy = run("other", **where)
+    rows, policy = run("other", **runner)
     assert rows == serial_rows and [r["env_steps"] for r in rows] == ["0", "6", "12"]
     assert all(np.array_equal(policy[k], serial_policy[k]) for k in serial_policy)

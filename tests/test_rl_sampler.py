@@ -3,8 +3,6 @@ the runner's episode is the Gymnasium environment's; draws and their log-probabi
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pytest
 
@@ -87,11 +85,10 @@ def test_the_baselines_act_as_before_and_a_deterministic_policy_refuses_noise() 
         SerialRunner().run(HoldPolicy("flip"), [CFG.job(0, 1)])
 
 
-@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed (the ray extra)")
-def test_ray_samples_the_serial_episodes() -> None:
+def test_ray_samples_the_serial_episodes(local_ray: str) -> None:
     from dime_cli.learn.runner import RayRunner
 
     arrays, jobs = _arrays(), _jobs()
     serial = sample(SerialRunner(), CFG, arrays, jobs)
-    with RayRunner("local", workers=2) as runner:
+    with RayRunner(local_ray, workers=2) as runner:
         _same(serial, sample(runner, CFG, arrays, jobs))

@@ -1,6 +1,7 @@
 """The one rollout runner: seeded episodes of a policy, in this process, in worker processes or on a Ray cluster.
 
-``dime eval``, ``dime table`` and RL sampling all hand a :class:`Runner` one policy and a batch of
+``dime eval``, ``dime table`` and RL sampling (``dime train dapg|npg``, the evaluations of every RL method, ``dime
+eval`` of an RL policy; :mod:`dime_cli.rl.sampler`) all hand a :class:`Runner` one policy and a batch of
 :class:`RolloutJob` (task, task options, simulation config, seed) and get one :class:`RolloutResult` per job, **in
 job order**. An episode depends only on its job (the reset, the tracker's noise and a baseline's draws are all seeded
 by the job's seed; every policy is reset before each episode), so the three runners return identical results:
@@ -9,6 +10,13 @@ by the job's seed; every policy is reset before each episode), so the three runn
 * :class:`ProcessRunner`: a pool of ``workers`` processes on this machine (the default for more than one job);
 * :class:`RayRunner`: Ray tasks on the cluster at ``address`` (``"local"`` starts a local Ray instance; the ``ray``
   extra).
+
+What RL needs is part of the job and the result, not a second runner: the job's :class:`ActionSpace` says what
+an action is and when the episode ends (:class:`Fingertips`, the default: the IK's fingertip targets until success,
+a drop or the time limit; the RL environment's ``JointTargets``: joint goals for a fixed number of steps), and its
+``noise_seed`` seeds a :class:`~dime_cli.learn.policy.StochasticPolicy`'s draws, so sampled actions depend on the
+job alone too. With ``trajectory`` the result holds every step's state, joint angles, object quaternion, action,
+log-probability, total reward and named reward terms.
 
 Each process keeps one :class:`TaskSim` per (task, options, config), built on first use.
 """
