@@ -9,23 +9,24 @@ import numpy as np
 
 from dime_cli.errors import ConfigError
 from dime_cli.learn.nets import torch
-from dime_cli.learn.runner import Runner, make_runner
+from dime_cli.learn.runner import make_runner
 from dime_cli.rl.dapg import DAPGConfig, ValueBaseline, behaviour_clone, dapg_update
 from dime_cli.rl.demos import bundled_demos, load_joint_demos
-from dime_cli.rl.env import ACTION_DIM, OBS_DIM, RLEnvConfig, episode_seed
+from dime_cli.rl.env import ACTION_DIM, OBS_DIM, episode_seed
 from dime_cli.rl.gaussian import GaussianMLP, save_policy
 from dime_cli.rl.run import (
     TRAINERS,
-    CsvLog,
     Progress,
     RunConfig,
+    evaluate_arrays,
     load_checkpoint,
+    open_log,
     progress_row,
     save_checkpoint,
     summarize,
     wall_clock,
 )
-from dime_cli.rl.sampler import evaluation_jobs, sample
+from dime_cli.rl.sampler import sample
 
 
 def dapg_config(config: RunConfig) -> DAPGConfig:
@@ -37,11 +38,6 @@ def dapg_config(config: RunConfig) -> DAPGConfig:
     if config.method == "npg":
         algo.lambda0 = 0.0
     return algo
-
-
-def evaluate_arrays(runner: Runner, env: RLEnvConfig, arrays: dict[str, np.ndarray], n: int) -> dict[str, float]:
-    """Deterministic (mean-action) episodes on the held-out reset seeds 0 .. n-1."""
-    return summarize(sample(runner, env, arrays, evaluation_jobs(env, n)))
 
 
 @TRAINERS.register("npg")
@@ -77,12 +73,8 @@ def train_dapg_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pr
             policy.load_state_dict(state["policy"])
             baseline.load_state(state["baseline"])
             iteration, env_steps, episodes, wall = (state[k] for k in ("iteration", "env_steps", "episodes", "wall"))
-        terms = list(evaluate_arrays(runner, env_cfg, policy.arrays(), 1))
-        terms = [t[len("reward_") :] for t in terms if t.startswith("reward_")]
-        log = CsvLog(folder / "progress.csv", terms, iteration if state is not None else None)
-        if state is None:  # row 0: the starting policy (BC for DAPG), before any RL step
-            start_ev = evaluate_arrays(runner, env_cfg, policy.arrays(), config.eval_episodes)
-            log.append(progress_row(0, 0, 0, None, start_ev, wall, terms))
+        # row 0 of a new run: the starting policy (BC for DAPG), before any RL step
+        log, terms = open_log(folder, runner, config, policy.arrays(), iteration if state is not None else None)
         policy_path = folder / "policy.npz"
         while env_steps < config.steps:
             start = wall_clock()

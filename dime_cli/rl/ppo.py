@@ -25,16 +25,16 @@ from dime_cli.learn.runner import make_runner
 from dime_cli.rl.env import JointTargetEnv, RLEnvConfig
 from dime_cli.rl.run import (
     TRAINERS,
-    CsvLog,
     Progress,
     RunConfig,
+    evaluate_arrays,
     load_checkpoint,
+    open_log,
     progress_row,
     save_checkpoint,
     summarize,
     wall_clock,
 )
-from dime_cli.rl.sampler import evaluation_jobs, sample
 
 
 @dataclass
@@ -214,14 +214,7 @@ def train_ppo_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pro
             for i, index in enumerate(state["episode_index"]):
                 vec.env_method("seed_training", seed * 100 + i, int(index), indices=[i])
             iteration, env_steps, episodes, wall = (state[k] for k in ("iteration", "env_steps", "episodes", "wall"))
-        probe = summarize(sample(runner, env_cfg, sb3_arrays(model), evaluation_jobs(env_cfg, 1)))
-        terms = [t[len("reward_") :] for t in probe if t.startswith("reward_")]
-        log = CsvLog(folder / "progress.csv", terms, iteration if state is not None else None)
-        if state is None:
-            start_ev = summarize(
-                sample(runner, env_cfg, sb3_arrays(model), evaluation_jobs(env_cfg, config.eval_episodes))
-            )
-            log.append(progress_row(0, 0, 0, None, start_ev, wall, terms))
+        log, terms = open_log(folder, runner, config, sb3_arrays(model), iteration if state is not None else None)
         sink = _Episodes()
         callback = sink.callback()
         policy_path = folder / "policy.npz"
@@ -236,7 +229,7 @@ def train_ppo_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pro
             arrays = sb3_arrays(model)
             ev: dict[str, float] | None = None
             if iteration % config.eval_every == 0 or env_steps >= config.steps:
-                ev = summarize(sample(runner, env_cfg, arrays, evaluation_jobs(env_cfg, config.eval_episodes)))
+                ev = evaluate_arrays(runner, env_cfg, arrays, config.eval_episodes)
             wall += wall_clock() - start
             row = progress_row(iteration, env_steps, episodes, summarize(sink.items), ev, wall, terms)
             log.append(row)

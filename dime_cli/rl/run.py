@@ -22,9 +22,11 @@ from typing import Any
 import numpy as np
 
 from dime_cli.errors import ConfigError, DimeError
+from dime_cli.learn.runner import Runner
 from dime_cli.registry import Registry
 from dime_cli.rl.env import RLEnvConfig
 from dime_cli.rl.methods import METHODS
+from dime_cli.rl.sampler import evaluation_jobs, sample
 
 TRAINERS: Registry[Callable[..., Path]] = Registry("RL method", ("dime_cli.rl.dapg_run", "dime_cli.rl.ppo"))
 """Method name -> the function that trains one seed: (config, seed, folder, resume, progress) -> policy file;
@@ -128,6 +130,25 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, float]:
     for term in episodes[0]["terms"]:
         out[f"reward_{term}"] = float(np.mean([e["terms"][term] for e in episodes]))
     return out
+
+
+def evaluate_arrays(runner: Runner, env: RLEnvConfig, arrays: dict[str, np.ndarray], n: int) -> dict[str, float]:
+    """:func:`summarize` of mean-action episodes on the held-out reset seeds 0 .. n-1, on the rollout runner."""
+    return summarize(sample(runner, env, arrays, evaluation_jobs(env, n)))
+
+
+def open_log(
+    folder: Path, runner: Runner, config: RunConfig, arrays: dict[str, np.ndarray], resumed_at: int | None
+) -> tuple[CsvLog, list[str]]:
+    """A seed's ``progress.csv`` and its reward-term names (read off one evaluation episode); a new run (no
+    ``resumed_at`` iteration) gets row 0: the starting policy ``arrays`` evaluated before any RL step."""
+    probe = evaluate_arrays(runner, config.env, arrays, 1)
+    terms = [t[len("reward_") :] for t in probe if t.startswith("reward_")]
+    log = CsvLog(folder / "progress.csv", terms, resumed_at)
+    if resumed_at is None:
+        start = evaluate_arrays(runner, config.env, arrays, config.eval_episodes)
+        log.append(progress_row(0, 0, 0, None, start, 0.0, terms))
+    return log, terms
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
