@@ -51,21 +51,23 @@ def test_parse_seeds() -> None:
 
 
 @pytest.mark.parametrize("where", ["process", "ray"])
-def test_one_seed_gives_one_dapg_run_on_every_runner(
+def test_one_seed_gives_one_dapg_run_on_every_runner_and_across_a_resume(
     where: str, tmp_path: Path, request: pytest.FixtureRequest
 ) -> None:
-    runner = (
+    other = (
         {"workers": 2} if where == "process" else {"workers": 2, "ray_address": request.getfixturevalue("local_ray")}
     )
 
-    def run(name: str, **runner: object) -> tuple[list[dict[str, str]], dict[str, np.ndarray]]:
-        config = RunConfig("dapg", TINY, steps=12, seeds=[2], demos=1, eval_episodes=2, **runner)  # type: ignore[arg-type]
+    def run(name: str, steps: int, resume: bool = False, **runner: object) -> tuple[list, dict[str, np.ndarray]]:
+        config = RunConfig("dapg", TINY, steps=steps, seeds=[2], demos=1, eval_episodes=2, **runner)  # type: ignore[arg-type]
         config.algo = {"episodes_per_iter": 2, "bc_epochs": 2}
-        (policy,) = train_run(config, tmp_path / name)
+        (policy,) = train_run(config, tmp_path / name, resume=resume)
         with np.load(policy) as f:
             return _rows(tmp_path / name / "seed_2"), {k: f[k] for k in f.files if k != "meta"}
 
-    serial_rows, serial_policy = run("serial")
-    rows, policy = run("other", **runner)
-    assert rows == serial_rows and [r["env_steps"] for r in rows] == ["0", "6", "12"]
-    assert all(np.array_equal(policy[k], serial_policy[k]) for k in serial_policy)
+    serial_rows, serial_policy = run("serial", 12)
+    assert [r["env_steps"] for r in serial_rows] == ["0", "6", "12"]
+    run("split", 6)  # half the run in this process, the rest on the other runner
+    for rows, policy in (run("other", 12, **other), run("split", 12, True, **other)):
+        assert rows == serial_rows
+        assert all(np.array_equal(policy[k], serial_policy[k]) for k in serial_policy)

@@ -61,9 +61,10 @@ class RunConfig:
     demos: int | None = None
     """Use only the first N successful demonstrations (bcrl, dapg); None: all."""
     workers: int = 1
-    """Sampler processes on this machine."""
+    """Worker processes of the rollout runner on this machine (1: sample in this process; PPO / BCRL: also their
+    SubprocVecEnv processes)."""
     ray_address: str | None = None
-    """Sample on Ray actors at this address ('local': start Ray here)."""
+    """Sample on the rollout runner's Ray tasks at this address ('local': start Ray here; dapg and npg)."""
     eval_every: int = 1
     """Evaluate on the held-out seeds every this many iterations."""
     eval_episodes: int = 10
