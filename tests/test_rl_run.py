@@ -50,24 +50,34 @@ def test_parse_seeds() -> None:
         RunConfig("sac", TINY, 1, [0])
 
 
+Run = tuple[list[dict[str, str]], dict[str, np.ndarray]]
+"""A seed's progress.csv rows (wall time aside) and its policy arrays."""
+
+
+def _dapg(folder: Path, steps: int, resume: bool = False, **runner: object) -> Run:
+    config = RunConfig("dapg", TINY, steps=steps, seeds=[2], demos=1, eval_episodes=2, **runner)  # type: ignore[arg-type]
+    config.algo = {"episodes_per_iter": 2, "bc_epochs": 2}
+    (policy,) = train_run(config, folder, resume=resume)
+    with np.load(policy) as f:
+        return _rows(folder / "seed_2"), {k: f[k] for k in f.files if k != "meta"}
+
+
+@pytest.fixture(scope="module")
+def serial_dapg(tmp_path_factory: pytest.TempPathFactory) -> Run:
+    """The reference: a whole tiny DAPG run in this process."""
+    return _dapg(tmp_path_factory.mktemp("serial"), 12)
+
+
 @pytest.mark.parametrize("where", ["process", "ray"])
 def test_one_seed_gives_one_dapg_run_on_every_runner_and_across_a_resume(
-    where: str, tmp_path: Path, request: pytest.FixtureRequest
+    where: str, serial_dapg: Run, tmp_path: Path, request: pytest.FixtureRequest
 ) -> None:
     other = (
         {"workers": 2} if where == "process" else {"workers": 2, "ray_address": request.getfixturevalue("local_ray")}
     )
-
-    def run(name: str, steps: int, resume: bool = False, **runner: object) -> tuple[list, dict[str, np.ndarray]]:
-        config = RunConfig("dapg", TINY, steps=steps, seeds=[2], demos=1, eval_episodes=2, **runner)  # type: ignore[arg-type]
-        config.algo = {"episodes_per_iter": 2, "bc_epochs": 2}
-        (policy,) = train_run(config, tmp_path / name, resume=resume)
-        with np.load(policy) as f:
-            return _rows(tmp_path / name / "seed_2"), {k: f[k] for k in f.files if k != "meta"}
-
-    serial_rows, serial_policy = run("serial", 12)
+    serial_rows, serial_policy = serial_dapg
     assert [r["env_steps"] for r in serial_rows] == ["0", "6", "12"]
-    run("split", 6)  # half the run in this process, the rest on the other runner
-    for rows, policy in (run("other", 12, **other), run("split", 12, True, **other)):
+    _dapg(tmp_path / "split", 6)  # half the run in this process, the rest on the other runner
+    for rows, policy in (_dapg(tmp_path / "other", 12, **other), _dapg(tmp_path / "split", 12, True, **other)):
         assert rows == serial_rows
         assert all(np.array_equal(policy[k], serial_policy[k]) for k in serial_policy)
