@@ -1,11 +1,12 @@
-"""Run folders: CSV columns, refusing to overwrite, resume only the same run; seeds (DAPG's bit-for-bit resume is
-tested through the CLI in test_rl_cli.py, PPO's in test_rl_ppo.py)."""
+"""Run folders: CSV columns, refusing to overwrite, resume only the same run; seeds; one seed gives one run on every
+rollout runner (DAPG's bit-for-bit resume is tested through the CLI in test_rl_cli.py, PPO's in test_rl_ppo.py)."""
 
 from __future__ import annotations
 
 import csv
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from dime_cli.errors import ConfigError, DimeError
@@ -47,3 +48,36 @@ def test_parse_seeds() -> None:
         parse_seeds("a-b")
     with pytest.raises(ConfigError, match="unknown RL method"):
         RunConfig("sac", TINY, 1, [0])
+
+
+Run = tuple[list[dict[str, str]], dict[str, np.ndarray]]
+"""A seed's progress.csv rows (wall time aside) and its policy arrays."""
+
+
+def _dapg(folder: Path, steps: int, resume: bool = False, **runner: object) -> Run:
+    config = RunConfig("dapg", TINY, steps=steps, seeds=[2], demos=1, eval_episodes=2, **runner)  # type: ignore[arg-type]
+    config.algo = {"episodes_per_iter": 2, "bc_epochs": 2}
+    (policy,) = train_run(config, folder, resume=resume)
+    with np.load(policy) as f:
+        return _rows(folder / "seed_2"), {k: f[k] for k in f.files if k != "meta"}
+
+
+@pytest.fixture(scope="module")
+def serial_dapg(tmp_path_factory: pytest.TempPathFactory) -> Run:
+    """The reference: a whole tiny DAPG run in this process."""
+    return _dapg(tmp_path_factory.mktemp("serial"), 12)
+
+
+@pytest.mark.parametrize("where", ["process", "ray"])
+def test_one_seed_gives_one_dapg_run_on_every_runner_and_across_a_resume(
+    where: str, serial_dapg: Run, tmp_path: Path, request: pytest.FixtureRequest
+) -> None:
+    other = (
+        {"workers": 2} if where == "process" else {"workers": 2, "ray_address": request.getfixturevalue("local_ray")}
+    )
+    serial_rows, serial_policy = serial_dapg
+    assert [r["env_steps"] for r in serial_rows] == ["0", "6", "12"]
+    _dapg(tmp_path / "split", 6)  # half the run in this process, the rest on the other runner
+    for rows, policy in (_dapg(tmp_path / "other", 12, **other), _dapg(tmp_path / "split", 12, True, **other)):
+        assert rows == serial_rows
+        assert all(np.array_equal(policy[k], serial_policy[k]) for k in serial_policy)
