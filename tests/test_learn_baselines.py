@@ -69,10 +69,12 @@ LIMITS = {"flip": 5.0, "spin": 8.0, "rotate": 20.0}
 """Shorter time limits than the tasks' own keep this fast; each is longer than the scripted operator needs here."""
 SEEDS = 9000
 """Two evaluation seeds from the range the reported figures use (never used to tune anything)."""
-BLIND = {"flip": ("hold", "random"), "spin": ("hold", "random"), "rotate": ("hold", "random", "replay")}
-"""The baselines asserted to fail on those seeds. Open-loop replay of demonstration 0 is asserted on rotate only: it
-still solves flip and spin on many seeds (docs/learning.md), and rotate on 7 of the 20 evaluation seeds, though not
-on these two (it turns the cube 69 and 19 degrees in 30 s there)."""
+REPLAY_TRIALS = {"spin": 4, "rotate": 2}
+"""Tasks on which open-loop replay of demonstration 0 is asserted to fail too, and on how many seeds from
+``SEEDS`` (the scripted operator succeeds on the same ones): on spin the knob's start puts demonstration 0's strokes
+beside the pegs, and its stop at the goal is that of a knob started elsewhere. On rotate replay still solves 7 of
+seeds 9000-9019 (measured with the 30 bundled demonstrations), though not these two (it turns the cube 69 and 19
+degrees in 30 s there)."""
 
 
 @pytest.mark.parametrize("task", list(LIMITS))
@@ -82,9 +84,12 @@ def test_hold_and_random_fail_where_the_scripted_operator_succeeds(task: str) ->
     from dime_cli.learn.scripted import ScriptedPolicy
 
     options = {"time_limit": LIMITS[task]}
+    trials = REPLAY_TRIALS.get(task, 2)
+    # Open-loop replay of demonstration 0 is not asserted on flip: it still solves most seeds (docs/learning.md).
     with ProcessRunner(2) as runner:
-        for name in BLIND[task]:
-            r = evaluate(baseline_policy(name, task), task, 2, SEEDS, options, runner=runner)
-            assert r.successes == 0, (name, [t.outcome for t in r.trials])
-        r = evaluate(ScriptedPolicy(task, 30.0), task, 2, SEEDS, options, action_hz=30.0, runner=runner)
-        assert r.successes == 2, [(t.outcome, t.time) for t in r.trials]
+        names = ("hold", "random", "replay") if task in REPLAY_TRIALS else ("hold", "random")
+        for name in names:
+            r = evaluate(baseline_policy(name, task), task, trials, SEEDS, options, runner=runner)
+            assert r.successes == 0, (name, [(t.outcome, t.angle_deg) for t in r.trials])
+        r = evaluate(ScriptedPolicy(task, 30.0), task, trials, SEEDS, options, action_hz=30.0, runner=runner)
+        assert r.successes == trials, [(t.outcome, t.time) for t in r.trials]
