@@ -8,8 +8,9 @@ MCAP episodes as a human, labelled ``operator=scripted``; :class:`ScriptedPolicy
 ``dime eval --policy scripted`` measures their success rate with the learners' evaluator.
 
 * **flip**: the three fingers swing up about their knuckles (an arc of constant knuckle-to-tip distance, shortened
-  by ``curl``) past vertical, which tips the block over onto the palm, then come back down; a block still far
-  from the palm centre gets another swing.
+  by ``curl``) past vertical, which tips the block over onto the palm, then come back down; at the start of each
+  swing it reads the observed block's sideways offset and shifts the fingertips against it while they carry the
+  block (the swing alone lands it where it lay in y); a block still far from the palm centre gets another swing.
 * **spin**: the middle finger pushes the knob's pegs round counter-clockwise, one stroke per peg: from the observed
   knob angle it picks the peg ahead of its reach, moves under a point 50 degrees behind it, rises, pushes along the
   pegs' circle to the end of its reach and drops back under the pegs. The path is straight between knots 0.2 s
@@ -63,13 +64,16 @@ GAITS: Registry[type[Gait]] = Registry("gait")
 @GAITS.register("flip")
 @dataclass
 class FlipGait(Gait):
-    """Swing the fingers up about the knuckles until the block turns over onto the palm."""
+    """Swing the fingers up about the knuckles, shifted sideways against the observed block's offset, until the
+    block turns over onto the palm centre."""
 
     knuckle_x: float = 0.015
     """x of the fingers' knuckle (MCP flexion) axis in the wrist frame (m), a constant of the Allegro hand."""
-    swing_deg: float = 130.0
-    """Angle of the fingertips about the knuckle axis at the top of a swing (degrees; 0 = along +x)."""
-    curl: float = 0.8
+    swing_deg: float = 145.0
+    """Angle of the fingertips about the knuckle axis at the top of a swing (degrees; 0 = along +x). 145 with
+    ``curl`` 0.9 (it was 130 with 0.8): with the sideways shift the 130-degree swing left more blocks standing on
+    the knuckles (seeds 0-39: 90% against 95%)."""
+    curl: float = 0.9
     """Knuckle-to-fingertip distance during the swing, as a fraction of the starting one."""
     up_s: float = 0.5
     """Seconds to swing up."""
@@ -83,11 +87,22 @@ class FlipGait(Gait):
     """A block within this in-plane distance of the palm centre (m), lying flat, needs no further swing."""
     palm_centre: tuple[float, float] = (-0.015, 0.0)
     """Palm centre (x, y) in the wrist frame (m)."""
+    aim_gain: float = 4.0
+    """Sideways shift of the three fingertips' targets during a swing, per metre of the observed block's offset from
+    the palm centre line (m/m, towards the line), read at the start of each swing. The swing turns the block about
+    the knuckle line, so without a shift it lands where it lay in y (measured: within 1 mm); fingertips shifted
+    sideways while they carry it move the landing by about a third of their shift (3 cm of shift, 1 cm nearer
+    the line), so 4 brings a block that lay 1 to 3 cm off the line to within about 1.5 cm of it. Tuned on seeds
+    0-39 with the +-3 cm reset: the gait succeeds 38/40 with it, 10/20 (seeds 0-19) without."""
+    max_aim: float = 0.06
+    """Largest sideways shift of the fingertips' targets (m); the fingers' abduction limits (+-0.47 rad) stop the
+    fingertips themselves at about 3-4 cm."""
 
     def __init__(self, home: np.ndarray, object_position: np.ndarray, **params: Any) -> None:
         Gait.__init__(self, home, object_position, **params)
         self._cycle = -1
         self._active = True
+        self._aim = 0.0
 
     def targets(self, t: float, obs: Observation) -> np.ndarray:
         period = self.up_s + self.hold_s + self.down_s + self.rest_s
@@ -97,11 +112,16 @@ class FlipGait(Gait):
             p = obs.object_position
             landed = math.hypot(p[0] - self.palm_centre[0], p[1] - self.palm_centre[1]) < self.landed_radius
             self._active = not (landed and p[2] < 0.03)
+            offset = self.aim_gain * (self.palm_centre[1] - p[1])
+            self._aim = float(np.clip(offset, -self.max_aim, self.max_aim))
         tips = self.home.copy()
         radius0 = np.hypot(self.home[:3, 0] - self.knuckle_x, self.home[:3, 2])
         start = np.arctan2(self.home[:3, 2], self.home[:3, 0] - self.knuckle_x)
         top = math.radians(self.swing_deg)
-        if not self._active or tc >= self.up_s + self.hold_s + self.down_s:
+        if not self._active:
+            return tips
+        if tc >= self.up_s + self.hold_s + self.down_s:  # the fingers down: back onto their lines
+            tips[:3, 1] += self._aim * max(0.0, 1.0 - 2 * (tc - self.up_s - self.hold_s - self.down_s) / self.rest_s)
             return tips
         if tc < self.up_s:
             g = tc / self.up_s
@@ -113,6 +133,8 @@ class FlipGait(Gait):
         radius = radius0 * (1.0 - (1.0 - self.curl) * min(1.0, 2 * g))
         tips[:3, 0] = self.knuckle_x + radius * np.cos(angle)
         tips[:3, 2] = radius * np.sin(angle)
+        # Sideways while up, and kept there until the fingers are down, so the block is let go where it was aimed.
+        tips[:3, 1] += self._aim * (g if tc < self.up_s else 1.0)
         return tips
 
 

@@ -38,7 +38,12 @@ class FlipConfig(TaskConfig):
     10 s keeps 50 trials per cell affordable on a small machine (raise it with -o time_limit=60)."""
     block_size: tuple[float, float, float] = (0.05, 0.09, 0.01)
     """Full extents of the block (m) along wrist x, y, z at the reset: it lies across the three fingers. Thin
-    enough that fingers curled past vertical tip it over their knuckles (a thicker block stands up and stays)."""
+    enough that fingers curled past vertical tip it over their knuckles (a thicker block stands up and stays). Its
+    length along x is not drawn per reset: the block lands with its near edge against the knuckles, so its centre
+    lands half a length behind them (measured 3.5, 5 and 6.5 cm: 2.4, 3.0 and 3.6 cm behind the wrist origin,
+    1.5 cm behind the palm centre at 5 cm); a block over about 6 cm lands outside the 2 cm circle, and no finger can
+    push a block on the palm forwards (the thumb reaches x = -5 cm at palm height), so longer blocks would be
+    resets no policy solves, and shorter ones only land nearer the centre."""
     block_mass: float = 0.04
     """Mass of the block (kg)."""
     friction: float = 0.8
@@ -52,10 +57,15 @@ class FlipConfig(TaskConfig):
     """Landed: the block's centre is within this in-plane distance (m) of the palm centre (the paper: 2 cm)."""
     rest_speed: float = 0.05
     """Resting: the block's centre moves slower than this (m/s)."""
-    position_noise: tuple[float, float] = (0.012, 0.015)
-    """Reset: the block's centre is uniform within +-these (m) of (start_x, 0) in x and y. Wide enough that one
-    open-loop swing does not land every block within 2 cm of the palm centre (the swing has to be chosen from where
-    the block lies), narrow enough that the block always lies across all three fingers (they are 4.35 cm apart)."""
+    position_noise: tuple[float, float] = (0.012, 0.03)
+    """Reset: the block's centre is uniform within +-these (m) of (start_x, 0) in x and y. y (+-3 cm): a person
+    lays the block across the fingers up to 3 cm off the middle finger's line, where it still lies on the middle
+    finger and one neighbour (the 9 cm block spans +-4.5 cm, the fingers are 4.35-5.5 cm apart). The swing turns
+    the block about the knuckle line, so it lands where it lay in y: at +-3 cm one fixed swing misses the 2 cm
+    circle on about half the resets, and the swing has to be aimed from the observed block (it was +-1.5 cm, where
+    open-loop replay of one demonstration succeeded 80%). x (+-12 mm) is not widened: however far out the block
+    lies, the fingers' lip slides it down to the knuckles before it tips, and it lands with its near edge against
+    them (measured 5-9 cm out: the same landing within 1 mm), so a wider x range would not need the state."""
     yaw_noise_deg: float = 20.0
     """Reset: the block's yaw is uniform within +-this (degrees): a block put on the hand by a person."""
     mass_range: tuple[float, float] = (0.025, 0.06)
