@@ -78,11 +78,45 @@ def test_hold_and_random_fail_where_the_scripted_operator_succeeds(task: str) ->
     from dime_cli.learn.scripted import ScriptedPolicy
 
     options = {"time_limit": LIMITS[task]}
-    # Open-loop replay of demonstration 0 is not asserted: it still solves every task on some seeds (30-80% in
-    # docs/learning.md), a target this project has not met; the random baseline solves rotate now and then (10%).
+    # Open-loop replay of demonstration 0 is not asserted here: it still solves every task on some seeds (docs/
+    # learning.md); flip's off-line blocks are asserted below. The random baseline solves rotate now and then (10%).
     with ProcessRunner(2) as runner:
         for name in ("hold", "random"):
             r = evaluate(baseline_policy(name, task), task, 2, SEEDS, options, runner=runner)
             assert r.successes == 0, (name, [t.outcome for t in r.trials])
         r = evaluate(ScriptedPolicy(task, 30.0), task, 2, SEEDS, options, action_hz=30.0, runner=runner)
         assert r.successes == 2, [(t.outcome, t.time) for t in r.trials]
+
+
+def _off_line_flip_seeds(count: int, off: float = 0.02) -> list[int]:
+    """The first ``count`` evaluation seeds whose flip reset lays the block more than ``off`` (m) off the middle
+    finger's line: chosen from the reset alone, before any policy runs."""
+    import mujoco
+
+    from dime_cli.hand.description import load_hand
+    from dime_cli.tasks import make_task
+
+    task = make_task("flip")
+    model = task.build(load_hand("allegro_right"))
+    data = mujoco.MjData(model)
+    seeds = [s for s in range(SEEDS, SEEDS + 20) if abs(task.reset(data, s).position[1]) > off]
+    return seeds[:count]
+
+
+def test_replay_misses_an_off_line_flip_that_the_scripted_operator_lands() -> None:
+    """A block laid 2-3 cm off the middle finger's line lands where it lay in y unless the swing is aimed at it:
+    demonstration 0's swing (aimed for its own block, 6 mm off the line) leaves it outside the 2 cm circle, the
+    scripted operator's aimed swing lands it inside."""
+    from dime_cli.learn.evaluate import evaluate
+    from dime_cli.learn.runner import ProcessRunner
+    from dime_cli.learn.scripted import ScriptedPolicy
+
+    seeds = _off_line_flip_seeds(3)
+    assert len(seeds) == 3
+    options = {"time_limit": LIMITS["flip"]}
+    with ProcessRunner(2) as runner:
+        for seed in seeds:
+            r = evaluate(baseline_policy("replay", "flip"), "flip", 1, seed, options, runner=runner)
+            assert r.successes == 0, (seed, [t.outcome for t in r.trials])
+            r = evaluate(ScriptedPolicy("flip", 30.0), "flip", 1, seed, options, action_hz=30.0, runner=runner)
+            assert r.successes == 1, (seed, [(t.outcome, t.time) for t in r.trials])

@@ -69,11 +69,11 @@ class FlipGait(Gait):
 
     knuckle_x: float = 0.015
     """x of the fingers' knuckle (MCP flexion) axis in the wrist frame (m), a constant of the Allegro hand."""
-    swing_deg: float = 145.0
-    """Angle of the fingertips about the knuckle axis at the top of a swing (degrees; 0 = along +x). 145 with
-    ``curl`` 0.9 (it was 130 with 0.8): with the sideways shift the 130-degree swing left more blocks standing on
-    the knuckles (seeds 0-39: 90% against 95%)."""
-    curl: float = 0.9
+    swing_deg: float = 130.0
+    """Angle of the fingertips about the knuckle axis at the top of a swing (degrees; 0 = along +x). Kept at 130
+    with ``curl`` 0.8: 145 with 0.9 lands 2 more blocks of 40 (seeds 0-39), but its wider action box lets the random
+    baseline (uniform targets in the demonstrations' box) flip and land 4 of 40 (1 of 40 in this one's x-z box)."""
+    curl: float = 0.8
     """Knuckle-to-fingertip distance during the swing, as a fraction of the starting one."""
     up_s: float = 0.5
     """Seconds to swing up."""
@@ -93,7 +93,8 @@ class FlipGait(Gait):
     the knuckle line, so without a shift it lands where it lay in y (measured: within 1 mm); fingertips shifted
     sideways while they carry it move the landing by about a third of their shift (3 cm of shift, 1 cm nearer
     the line), so 4 brings a block that lay 1 to 3 cm off the line to within about 1.5 cm of it. Tuned on seeds
-    0-39 with the +-3 cm reset: the gait succeeds 38/40 with it, 10/20 (seeds 0-19) without."""
+    0-39 with the +-3 cm reset: the gait succeeds 36/40 with it, 10/20 (seeds 0-19) without; with the shift capped
+    at 3 or 4 cm instead of 6, 34/40 (145-degree swing)."""
     max_aim: float = 0.06
     """Largest sideways shift of the fingertips' targets (m); the fingers' abduction limits (+-0.47 rad) stop the
     fingertips themselves at about 3-4 cm."""
