@@ -85,7 +85,8 @@ def test_hold_and_random_fail_where_the_scripted_operator_succeeds(task: str) ->
 
     options = {"time_limit": LIMITS[task]}
     trials = REPLAY_TRIALS.get(task, 2)
-    # Open-loop replay of demonstration 0 is not asserted on flip: it still solves most seeds (docs/learning.md).
+    # Open-loop replay of demonstration 0 is not asserted on flip here: it still lands the blocks that lie on
+    # demonstration 0's side of the line (docs/learning.md); the off-line blocks are asserted below.
     with ProcessRunner(2) as runner:
         names = ("hold", "random", "replay") if task in REPLAY_TRIALS else ("hold", "random")
         for name in names:
@@ -93,3 +94,37 @@ def test_hold_and_random_fail_where_the_scripted_operator_succeeds(task: str) ->
             assert r.successes == 0, (name, [(t.outcome, t.angle_deg) for t in r.trials])
         r = evaluate(ScriptedPolicy(task, 30.0), task, trials, SEEDS, options, action_hz=30.0, runner=runner)
         assert r.successes == trials, [(t.outcome, t.time) for t in r.trials]
+
+
+def _off_line_flip_seeds(count: int, off: float = 0.02) -> list[int]:
+    """The first ``count`` evaluation seeds whose flip reset lays the block more than ``off`` (m) off the middle
+    finger's line: chosen from the reset alone, before any policy runs."""
+    import mujoco
+
+    from dime_cli.hand.description import load_hand
+    from dime_cli.tasks import make_task
+
+    task = make_task("flip")
+    model = task.build(load_hand("allegro_right"))
+    data = mujoco.MjData(model)
+    seeds = [s for s in range(SEEDS, SEEDS + 20) if abs(task.reset(data, s).position[1]) > off]
+    return seeds[:count]
+
+
+def test_replay_misses_an_off_line_flip_that_the_scripted_operator_lands() -> None:
+    """A block laid 2-3 cm off the middle finger's line lands where it lay in y unless the swing is aimed at it:
+    demonstration 0's swing (aimed for its own block, 6 mm off the line) leaves it outside the 2 cm circle, the
+    scripted operator's aimed swing lands it inside."""
+    from dime_cli.learn.evaluate import evaluate
+    from dime_cli.learn.runner import ProcessRunner
+    from dime_cli.learn.scripted import ScriptedPolicy
+
+    seeds = _off_line_flip_seeds(3)
+    assert len(seeds) == 3
+    options = {"time_limit": LIMITS["flip"]}
+    with ProcessRunner(2) as runner:
+        for seed in seeds:
+            r = evaluate(baseline_policy("replay", "flip"), "flip", 1, seed, options, runner=runner)
+            assert r.successes == 0, (seed, [t.outcome for t in r.trials])
+            r = evaluate(ScriptedPolicy("flip", 30.0), "flip", 1, seed, options, action_hz=30.0, runner=runner)
+            assert r.successes == 1, (seed, [(t.outcome, t.time) for t in r.trials])
