@@ -194,8 +194,11 @@ def test_silenced_feedback_stops_the_hand_with_the_loop_idle(rig: Callable[..., 
     (fault_at, what), *_ = [e for e in r.hand.report()["events"] if e[1].startswith("fault")]
     assert what == "fault silence"
     assert off.timestamp - fault_at >= r.backend.config.feedback_timeout  # never before the limit
+    # The fingers' last replies arrive a few ms apart, so the check that trips may find only the earliest ones past
+    # the limit: the message names those, in finger order.
+    finger = r"(index|middle|ring|thumb)"
     assert re.match(
-        r"^CAN hand on tcp 127\.0\.0\.1:\d+: no joint positions from the index, middle, ring, thumb finger\(s\) "
+        rf"^CAN hand on tcp 127\.0\.0\.1:\d+: no joint positions from the {finger}(, {finger})* finger\(s\) "
         r"for \d+ ms \(limit 50 ms\); torques off, servo off$",
         str(r.backend.fault),
     )
