@@ -284,7 +284,8 @@ def test_ctrl_c_keeps_the_episode_and_exits_130(tmp_path):
 def test_ctrl_c_in_eval_and_train_exits_130(tmp_path):
     for args in (
         ("eval", "--policy", "scripted", "--task", "rotate", "--trials", "50"),
-        ("train", "bc", "--task", "flip", "-o", str(tmp_path / "bc.npz")),
+        # enough epochs that the interrupt lands in training (the default trains flip in about 4 s here)
+        ("train", "bc", "--task", "flip", "--epochs", "100000", "-o", str(tmp_path / "bc.npz")),
     ):
         proc = _dime(*args)
         time.sleep(4)

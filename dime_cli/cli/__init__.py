@@ -6,6 +6,7 @@ Each subcommand lives in its own module and only parses options, then calls one 
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import warnings
 
@@ -132,11 +133,17 @@ def main(argv: list[str] | None = None) -> int:
 def run() -> None:
     """The console script: :func:`main`, then exit with its code.
 
+    Once a command has ended without an interrupt, Ctrl-C is ignored: the work is done and saved, and a late
+    signal would only kill the shutdown (exit -2).
+
     After a handled Ctrl-C the process ends with ``os._exit(130)`` once the output is flushed: CPython (with
     libraries such as torch loaded) can otherwise re-deliver SIGINT at shutdown and end with -2 instead of 130.
     The atexit handlers are run first (multiprocessing's, which releases a worker pool's semaphores).
     """
     code = main()
+    if code != 130:
+        # The command is over: a Ctrl-C from here on would only kill the interpreter's shutdown (exit -2, no note)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     if code == 130:
         import atexit
 
