@@ -35,7 +35,8 @@ class FlipConfig(TaskConfig):
     time_limit: float = 10.0
     """Seconds (simulated) from the reset within which success counts. The paper gave its human operators a minute; the
     scripted operator lands the block in about 2 s, and a failing episode costs the whole limit, so the benchmark's
-    10 s keeps 50 trials per cell affordable on a small machine (raise it with -o time_limit=60)."""
+    10 s keeps 50 trials per cell affordable on a small machine (raise it with
+    ``dime sim --option time_limit=60``)."""
     block_size: tuple[float, float, float] = (0.05, 0.09, 0.01)
     """Full extents of the block (m) along wrist x, y, z at the reset: it lies across the three fingers. Thin
     enough that fingers curled past vertical tip it over their knuckles (a thicker block stands up and stays). Its

@@ -34,10 +34,10 @@ from dime_cli.tasks.base import (
 class RotateConfig(TaskConfig):
     """Settings of the rotate task (plus the shared :class:`TaskConfig` fields)."""
 
-    time_limit: float = 30.0
-    """Seconds (simulated) from the reset within which success counts. The paper gave its human operators a minute; the
-    scripted operator turns the cube 90 degrees in 5-20 s, and a failing episode costs the whole limit, so the
-    benchmark's 30 s keeps 50 trials per cell affordable on a small machine (raise it with -o time_limit=60)."""
+    time_limit: float = 60.0
+    """Seconds (simulated) from the reset within which success counts: the paper's minute. The scripted operator
+    turns the cube 90 degrees in 7-49 s and 180 degrees in 20-45 s (seeds 9000-9019); a 30 s limit cut off 15% of
+    its 90-degree and 55% of its 180-degree turns while the cube was still turning."""
     target_angle_deg: float = 90.0
     """In-plane rotation to reach (degrees); the paper reports 90 and 180."""
     direction: int = 1

@@ -30,7 +30,8 @@ class SpinConfig(TaskConfig):
     time_limit: float = 10.0
     """Seconds (simulated) from the reset within which success counts. The paper gave its human operators a minute; the
     scripted operator turns the knob 120 degrees in about 4 s, and a failing episode costs the whole limit, so the
-    benchmark's 10 s keeps 50 trials per cell affordable on a small machine (raise it with -o time_limit=60)."""
+    benchmark's 10 s keeps 50 trials per cell affordable on a small machine (raise it with
+    ``dime sim --option time_limit=60``)."""
     position_scale: float = 0.0
     """Reward per metre (the knob cannot move from its hinge, so the position term is off)."""
     target_angle_deg: float = 120.0
