@@ -194,14 +194,18 @@ def test_silenced_feedback_stops_the_hand_with_the_loop_idle(rig: Callable[..., 
     (fault_at, what), *_ = [e for e in r.hand.report()["events"] if e[1].startswith("fault")]
     assert what == "fault silence"
     assert off.timestamp - fault_at >= r.backend.config.feedback_timeout  # never before the limit
-    # The fingers' last replies arrive a few ms apart, so the check that trips may find only the earliest ones past
-    # the limit: the message names those, in finger order.
-    finger = r"(index|middle|ring|thumb)"
-    assert re.match(
-        rf"^CAN hand on tcp 127\.0\.0\.1:\d+: no joint positions from the {finger}(, {finger})* finger\(s\) "
+    m = re.match(
+        r"^CAN hand on tcp 127\.0\.0\.1:\d+: no joint positions from the (.+) finger\(s\) "
         r"for \d+ ms \(limit 50 ms\); torques off, servo off$",
         str(r.backend.fault),
     )
+    assert m, str(r.backend.fault)
+    # The fingers' last replies arrive a few ms apart, so the check that trips may find only the earliest ones past
+    # the limit: the message names those, each once, in finger order.
+    fingers = ["index", "middle", "ring", "thumb"]
+    named = m.group(1).split(", ")
+    assert named and len(set(named)) == len(named) and set(named) <= set(fingers), named
+    assert named == sorted(named, key=fingers.index), named
 
 
 def test_the_hands_communication_timeout_bit_stops_the_run(rig: Callable[..., Rig]) -> None:

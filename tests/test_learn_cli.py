@@ -107,8 +107,8 @@ def test_record_scripted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     (path,) = tmp_path.glob("flip-*.mcap")
     ep = Episode(path)
     assert ep.success and ep.meta["operator"] == "scripted" and ep.counts.get(S.TF, 0) == 0
-    # success_time_s is written to the ms
-    assert float(ep.outcome["duration_s"]) >= float(ep.outcome["success_time_s"]) + 0.4 - 1e-3
+    # success_time_s is rounded to the ms, so it may lie up to half a ms above the true time
+    assert float(ep.outcome["duration_s"]) >= float(ep.outcome["success_time_s"]) + 0.4 - 5e-4 - 1e-9
     assert main(["record", "--task", "flip", "--source", "demo", "--tf-hz", "5", "--out", str(tmp_path)]) == 2
     assert "--tf-hz applies to --operator scripted only" in capsys.readouterr().err
 

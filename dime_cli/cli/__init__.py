@@ -141,9 +141,6 @@ def run() -> None:
     The atexit handlers are run first (multiprocessing's, which releases a worker pool's semaphores).
     """
     code = main()
-    if code != 130:
-        # The command is over: a Ctrl-C from here on would only kill the interpreter's shutdown (exit -2, no note)
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
     if code == 130:
         import atexit
 
@@ -153,6 +150,7 @@ def run() -> None:
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(130)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the command is over: a Ctrl-C now would only kill the shutdown
     sys.exit(code)
 
 
