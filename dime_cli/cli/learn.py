@@ -314,7 +314,15 @@ def table_(
         "--data",
         help="Folder with one subfolder of episodes per task (default: the bundled scripted demonstrations).",
     ),
-    out: Path = typer.Option(Path("table"), "--out", "-o", help="Folder for table.md, table.csv, table.png."),
+    out: Path = typer.Option(
+        Path("table"),
+        "--out",
+        "-o",
+        help="Folder for table.md, table.csv, table.png and cells.jsonl (every finished cell, written as it ends).",
+    ),
+    resume: bool = typer.Option(
+        False, "--resume", help="Continue the table in --out: its finished cells are kept, the others run."
+    ),
     stream_hz: float = typer.Option(
         30.0,
         "--stream-hz",
@@ -329,7 +337,7 @@ def table_(
 ) -> None:
     """The paper's Table I in simulation: baselines, the scripted operator and every learner on every task, as
     Markdown (with the paper's real-hand figures in a table of their own), CSV and a PNG chart."""
-    from dime_cli.learn.benchmark import run_benchmark
+    from dime_cli.learn.benchmark import BASELINE_ROWS, METHODS, CellRun, planned_runs, run_benchmark
     from dime_cli.learn.runner import make_runner
 
     overrides: dict[str, dict[str, object]] = {}
@@ -339,22 +347,22 @@ def table_(
             raise DimeError(f"--option: expected METHOD.KEY=VALUE, got '{key}'")
         overrides.setdefault(m, {})[k] = value
     cols, rows = _split(tasks), _split(methods)
+    total = len(planned_runs(rows, cols, networks)) if all(m in METHODS or m in BASELINE_ROWS for m in rows) else None
     with make_runner(workers, ray_address) as runner, _progress() as bar:
-        job = bar.add_task("table", total=None, info="")
-        done = [0]
+        job = bar.add_task("table", total=total, info="")
 
-        def tick(m: str, c: str, r) -> None:
-            done[0] += 1
-            bar.update(job, completed=done[0], info=f"{m} on {c}: {100 * r.success_rate:.0f}%")
+        def tick(run: CellRun) -> None:
+            bar.update(job, advance=1, info=f"{run.row} on {run.column}: {100 * run.result.success_rate:.0f}%")
 
         result = run_benchmark(
-            rows, cols, demos, trials, seed, data, overrides, tick, stream_hz, networks, privileged, runner
+            rows, cols, demos, trials, seed, data, overrides, tick, stream_hz, networks, privileged, runner, out, resume
         )
     console.print(result.to_markdown(), markup=False, highlight=False)
     console.print("paper (real hand):", markup=False)
     console.print(result.paper_markdown(), markup=False, highlight=False)
-    for p in result.write(out):
-        console.print(f"wrote {p}")
+    if not result.interrupted:
+        for name in ("table.md", "table.csv", "table.png", "cells.jsonl"):
+            console.print(f"wrote {out / name}")
 
 
 app.command("benchmark", hidden=True, help="Old name of `dime table` (the paper's Table I).")(table_)

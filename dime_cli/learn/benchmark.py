@@ -12,18 +12,22 @@ a column of this one. Output: a Markdown table, a CSV (one row per network and c
 from __future__ import annotations
 
 import csv
+import json
+import os
+import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dime_cli import interrupts
 from dime_cli.errors import DimeError
 from dime_cli.learn.bundled import DATA_DIR
 from dime_cli.learn.dataset import Demonstrations, load_demonstrations
 from dime_cli.learn.evaluate import EvalResult, evaluate
-from dime_cli.learn.runner import Runner
+from dime_cli.learn.runner import Runner, TrialResult
 from dime_cli.learn.train import train_policy
 from dime_cli.outputs import output_folder
 
@@ -69,6 +73,139 @@ def row_label(row: str) -> str:
     return BASELINE_ROWS[row] if row in BASELINE_ROWS else METHODS[row][0]
 
 
+LOG = "cells.jsonl"
+"""The table folder's log: one JSON line per finished (row, column, network), appended as it finishes."""
+SETTINGS = "table.json"
+"""The table folder's settings: what a resumed table must share with the run that started it."""
+
+
+@dataclass(frozen=True)
+class TableSettings:
+    """What every cell of one table shares; ``--resume`` refuses a folder written with other settings."""
+
+    demos: int
+    """Demonstrations per task used for training."""
+    trials: int
+    """Evaluation episodes per network and cell."""
+    seed: int
+    """Seed of the first evaluation episode."""
+    stream_hz: float
+    """Rate targets stream at between two 5 Hz actions."""
+    privileged: bool
+    """Whether the policies observe the exact object position."""
+    data: str
+    """The demonstrations' folder."""
+    overrides: dict[str, dict[str, Any]]
+    """Learner options per row."""
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready form (``table.json``)."""
+        return asdict(self)
+
+
+@dataclass
+class CellRun:
+    """One finished evaluation of the table: a baseline, or one trained network of a learned cell."""
+
+    row: str
+    """Row (baseline or learner)."""
+    column: str
+    """Column (task and options)."""
+    network: int
+    """Training seed of the network (0 for baselines and deterministic learners)."""
+    result: EvalResult
+    """Its trials."""
+    train_s: float
+    """Seconds spent making the policy: training the network (a baseline's is loading its demonstrations)."""
+    eval_s: float
+    """Seconds spent evaluating it."""
+
+    def to_json(self) -> dict[str, Any]:
+        """One line of ``cells.jsonl``."""
+        r = self.result
+        return {
+            "row": self.row,
+            "column": self.column,
+            "network": self.network,
+            "task": r.task,
+            "task_options": r.task_options,
+            "policy": r.policy,
+            "train_s": round(self.train_s, 3),
+            "eval_s": round(self.eval_s, 3),
+            "trials": [asdict(t) for t in r.trials],
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> CellRun:
+        """Read one line of ``cells.jsonl``."""
+        result = EvalResult(
+            data["task"], dict(data["task_options"]), data["policy"], [TrialResult(**t) for t in data["trials"]]
+        )
+        return cls(data["row"], data["column"], int(data["network"]), result, data["train_s"], data["eval_s"])
+
+
+def _networks(row: str, networks: int) -> list[int]:
+    """Training seeds a row is evaluated with: one for the baselines and deterministic learners."""
+    if row in BASELINE_ROWS or METHODS[row][1] in DETERMINISTIC:
+        return [0]
+    return list(range(networks))
+
+
+def planned_runs(methods: list[str], columns: list[str], networks: int) -> list[tuple[str, str, int]]:
+    """Every (row, column, network) a table runs, in run order."""
+    return [(m, c, k) for m in methods for c in columns for k in _networks(m, networks)]
+
+
+class TableFolder:
+    """A table's output folder: its settings, the log of finished cells, and the table files rewritten from it."""
+
+    def __init__(self, out: Path, settings: TableSettings, resume: bool) -> None:
+        self.out = output_folder(out)
+        self.log = self.out / LOG
+        settings_path = self.out / SETTINGS
+        self.done: dict[tuple[str, str, int], CellRun] = {}
+        if self.log.exists() and self.log.stat().st_size > 0:
+            if not resume:
+                raise DimeError(
+                    f"{self.log}: holds the cells of an earlier table; pass --resume to continue it, or another --out"
+                )
+            self._check(settings_path, settings)
+            self._read()
+        settings_path.write_text(json.dumps(settings.to_json(), indent=2) + "\n")
+
+    def _check(self, path: Path, settings: TableSettings) -> None:
+        try:
+            earlier = json.loads(path.read_text())
+        except (OSError, ValueError):
+            raise DimeError(f"{path}: missing or not JSON; cannot check the table's settings to resume it") from None
+        for key, value in settings.to_json().items():
+            if earlier.get(key) != json.loads(json.dumps(value)):
+                raise DimeError(
+                    f"{path}: '{key}' was {earlier.get(key)!r}, this run asks {value!r}; resume with the same "
+                    "settings, or start another --out"
+                )
+
+    def _read(self) -> None:
+        lines = self.log.read_text().splitlines()
+        for n, line in enumerate(lines, 1):
+            try:
+                run = CellRun.from_json(json.loads(line))
+            except (ValueError, KeyError, TypeError):
+                if n == len(lines):  # a line cut short by a kill: that cell runs again
+                    break
+                raise DimeError(f"{self.log}: line {n} is not a finished cell") from None
+            self.done[(run.row, run.column, run.network)] = run
+        self.log.write_text("".join(json.dumps(r.to_json()) + "\n" for r in self.done.values()))
+
+    def add(self, run: CellRun) -> None:
+        """Append a finished cell to the log (flushed to disk) and keep it."""
+        with open(self.log, "a") as fh:
+            fh.write(json.dumps(run.to_json()) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        self.done[(run.row, run.column, run.network)] = run
+
+
 @dataclass
 class BenchmarkResult:
     """All cells of one benchmark run."""
@@ -81,8 +218,18 @@ class BenchmarkResult:
     """Seed of the first evaluation episode."""
     caption: str = ""
     """What was run (learner settings), written under the table."""
-    cells: dict[tuple[str, str], list[EvalResult]] = field(default_factory=dict)
-    """(row, column) -> one evaluation per trained network (one for the baselines)."""
+    runs: list[CellRun] = field(default_factory=list)
+    """Every finished evaluation, in run order."""
+    interrupted: bool = False
+    """Ctrl-C stopped the table: ``cells`` holds the evaluations finished before it."""
+
+    @property
+    def cells(self) -> dict[tuple[str, str], list[EvalResult]]:
+        """(row, column) -> one evaluation per trained network (one for the baselines)."""
+        cells: dict[tuple[str, str], list[EvalResult]] = {}
+        for run in self.runs:
+            cells.setdefault((run.row, run.column), []).append(run.result)
+        return cells
 
     def rows(self) -> list[str]:
         """Rows, in run order."""
@@ -122,8 +269,8 @@ class BenchmarkResult:
             lines.append(f"| {row_label(m)} | " + " | ".join(f"{ref[list(COLUMNS).index(c)]}%" for c in cols) + " |")
         return "\n".join(lines) + "\n"
 
-    def write(self, out: Path) -> list[Path]:
-        """Write ``table.md``, ``table.csv`` and ``table.png`` into ``out``; returns the paths."""
+    def write(self, out: Path, chart: bool = True) -> list[Path]:
+        """Write ``table.md``, ``table.csv`` and (with ``chart``) ``table.png`` into ``out``; returns the paths."""
         out = Path(out)
         output_folder(out)
         md = out / "table.md"
@@ -139,12 +286,18 @@ class BenchmarkResult:
         path_csv = out / "table.csv"
         with open(path_csv, "w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(["row", "column", "task", "network", "trials", "successes", "success_rate", "demos", "seed"])
-            for (m, c), results in self.cells.items():
-                for k, r in enumerate(results):
-                    w.writerow(
-                        [m, c, r.task, k, len(r.trials), r.successes, f"{r.success_rate:.4f}", self.demos, self.seed]
-                    )
+            w.writerow(
+                ["row", "column", "task", "network", "trials", "successes", "success_rate", "demos", "seed"]
+                + ["train_s", "eval_s"]
+            )
+            for run in self.runs:
+                r = run.result
+                w.writerow(
+                    [run.row, run.column, r.task, run.network, len(r.trials), r.successes, f"{r.success_rate:.4f}"]
+                    + [self.demos, self.seed, f"{run.train_s:.1f}", f"{run.eval_s:.1f}"]
+                )
+        if not chart or not self.cells:
+            return [md, path_csv]
         png = out / "table.png"
         self.chart(png)
         return [md, path_csv, png]
@@ -189,13 +342,21 @@ def run_benchmark(
     seed: int = 0,
     data_dir: Path | None = None,
     overrides: dict[str, dict[str, Any]] | None = None,
-    progress: Callable[[str, str, EvalResult], None] | None = None,
+    progress: Callable[[CellRun], None] | None = None,
     stream_hz: float = 30.0,
     networks: int = 3,
     privileged: bool = False,
     runner: Runner | None = None,
+    out: Path | None = None,
+    resume: bool = False,
 ) -> BenchmarkResult:
-    """Evaluate every row (baselines, scripted, learners trained ``networks`` times) on every column."""
+    """Evaluate every row (baselines, scripted, learners trained ``networks`` times) on every column.
+
+    With ``out``, every finished (row, column, network) is appended to ``out/cells.jsonl`` as it finishes and the
+    table files are rewritten from it, so a stopped table keeps its cells; ``resume`` skips the cells already there
+    (the settings must match ``out/table.json``). Ctrl-C keeps the finished cells, drops the one running, and
+    returns the table so far with ``interrupted`` set.
+    """
     from dime_cli.learn.evaluate import make_policy
 
     bad = [m for m in methods if m not in METHODS and m not in BASELINE_ROWS] + [c for c in columns if c not in COLUMNS]
@@ -207,6 +368,9 @@ def run_benchmark(
     if networks < 1:
         raise DimeError(f"--networks: expected at least 1, got {networks}")
     data_dir = Path(data_dir) if data_dir is not None else DATA_DIR
+    overrides = overrides or {}
+    settings = TableSettings(demos, trials, seed, stream_hz, privileged, str(data_dir), overrides)
+    folder = TableFolder(out, settings, resume) if out is not None else None
     result = BenchmarkResult(demos, trials, seed, _caption(methods, overrides))
     cache: dict[tuple[str, bool], Demonstrations] = {}
 
@@ -216,40 +380,63 @@ def run_benchmark(
             cache[key] = load_demonstrations(data_dir / task, task, images=images).first(demos)
         return cache[key]
 
-    for m in methods:
-        for c in columns:
+    trained_policies: dict[tuple[str, str, int], Any] = {}
+
+    def finish(run: CellRun) -> None:
+        result.runs.append(run)
+        if folder is not None:
+            if (run.row, run.column, run.network) not in folder.done:
+                folder.add(run)
+            result.write(folder.out, chart=False)
+        if progress is not None:
+            progress(run)
+
+    try:
+        for m, c, k in planned_runs(methods, columns, networks):
+            if folder is not None and (m, c, k) in folder.done:
+                finish(folder.done[(m, c, k)])
+                continue
             _, task, task_options = COLUMNS[c]
+            start = time.perf_counter()
             if m in BASELINE_ROWS:
-                policies = [make_policy(m, task, 0, data_dir / task)]
+                policy, hz = make_policy(m, task, 0, data_dir / task)
             else:
-                policies = [(p, 5.0) for p in _trained(m, task, demos_of, overrides, networks)]
-            cell = []
-            for policy, hz in policies:
-                r = evaluate(
-                    policy, task, trials, seed, task_options, hz, stream_hz=stream_hz, privileged=privileged,
-                    runner=runner,
-                )  # fmt: skip
-                cell.append(r)
-                if progress is not None:
-                    progress(m, c, r)
-            result.cells[(m, c)] = cell
+                if any(key[:2] != (m, task) for key in trained_policies):
+                    trained_policies.clear()  # kept for one row and task: rotate 90 and 180 share the networks
+                if (m, task, k) not in trained_policies:
+                    trained_policies[(m, task, k)] = _train(m, task, k, demos_of, overrides)
+                policy, hz = trained_policies[(m, task, k)], 5.0
+            trained = time.perf_counter()
+            r = evaluate(
+                policy, task, trials, seed, task_options, hz, stream_hz=stream_hz, privileged=privileged,
+                runner=runner,
+            )  # fmt: skip
+            if r.interrupted:
+                raise KeyboardInterrupt
+            finish(CellRun(m, c, k, r, trained - start, time.perf_counter() - trained))
+    except KeyboardInterrupt:
+        result.interrupted = True
+        if folder is not None:
+            interrupts.note(f"{len(folder.done)} finished cells in {folder.log}")
+    if folder is not None:
+        result.write(folder.out)
     return result
 
 
-def _trained(
+def _train(
     method: str,
     task: str,
+    network: int,
     demos_of: Callable[[str, bool], Demonstrations],
-    overrides: dict[str, dict[str, Any]] | None,
-    networks: int,
-) -> list[Any]:
+    overrides: dict[str, dict[str, Any]],
+) -> Any:
+    """Train network ``network`` (its training seed) of a learned row on ``task``."""
     _, learner, options = METHODS[method]
-    options = {**options, **(overrides or {}).get(method, {})}
+    options = {**options, **overrides.get(method, {})}
     demos = demos_of(task, learner in ("vinn", "vbc"))
-    if learner in DETERMINISTIC:
-        return [train_policy(learner, demos, options)]
-    key = SEED_OPTION[learner]
-    return [train_policy(learner, demos, {**options, key: k}) for k in range(networks)]
+    if learner not in DETERMINISTIC:
+        options[SEED_OPTION[learner]] = network
+    return train_policy(learner, demos, options)
 
 
 def _caption(methods: list[str], overrides: dict[str, dict[str, Any]] | None) -> str:

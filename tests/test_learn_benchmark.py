@@ -1,0 +1,100 @@
+"""dime table's folder: every finished cell is logged as it ends, and --resume runs only the cells not there."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from dime_cli.errors import DimeError
+from dime_cli.learn import benchmark
+from dime_cli.learn.benchmark import CellRun, planned_runs, run_benchmark
+
+ARGS = {"demos": 2, "trials": 2, "seed": 0, "networks": 2}
+
+
+def _trials(folder: Path) -> dict[tuple[str, str, int], list[dict]]:
+    lines = (folder / "cells.jsonl").read_text().splitlines()
+    return {(d["row"], d["column"], d["network"]): d["trials"] for d in map(json.loads, lines)}
+
+
+def _counting(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    calls: list[str] = []
+    real = benchmark.evaluate
+
+    def counted(policy, task, *args, **kwargs):
+        calls.append(task)
+        return real(policy, task, *args, **kwargs)
+
+    monkeypatch.setattr(benchmark, "evaluate", counted)
+    return calls
+
+
+def test_planned_runs_train_seeded_learners_per_network() -> None:
+    runs = planned_runs(["hold", "inn", "bc"], ["flip", "spin"], 3)
+    assert runs[:4] == [("hold", "flip", 0), ("hold", "spin", 0), ("inn", "flip", 0), ("inn", "spin", 0)]
+    assert [k for m, c, k in runs if (m, c) == ("bc", "flip")] == [0, 1, 2]
+
+
+def test_resume_runs_only_the_missing_cells(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    straight, parts = tmp_path / "straight", tmp_path / "parts"
+    full = run_benchmark(["hold", "inn"], ["flip"], out=straight, **ARGS)
+    calls = _counting(monkeypatch)
+    run_benchmark(["hold"], ["flip"], out=parts, **ARGS)
+    assert calls == ["flip"]
+    resumed = run_benchmark(["hold", "inn"], ["flip"], out=parts, resume=True, **ARGS)
+    assert calls == ["flip", "flip"]  # only INN ran again
+    assert _trials(parts) == _trials(straight)
+    assert resumed.to_markdown() == full.to_markdown()
+    assert (parts / "table.md").read_text() == (straight / "table.md").read_text()
+    header = (parts / "table.csv").read_text().splitlines()[0]
+    assert header.endswith("train_s,eval_s") and len((parts / "table.csv").read_text().splitlines()) == 3
+
+
+def test_a_folder_with_cells_needs_resume_and_the_same_settings(tmp_path: Path) -> None:
+    run_benchmark(["hold"], ["flip"], out=tmp_path, **ARGS)
+    before = (tmp_path / "cells.jsonl").read_bytes()
+    with pytest.raises(DimeError, match="cells.jsonl: holds the cells of an earlier table; pass --resume"):
+        run_benchmark(["hold"], ["flip"], out=tmp_path, **ARGS)
+    with pytest.raises(DimeError, match="table.json: 'trials' was 2, this run asks 3"):
+        run_benchmark(["hold"], ["flip"], out=tmp_path, resume=True, **{**ARGS, "trials": 3})
+    assert (tmp_path / "cells.jsonl").read_bytes() == before  # nothing recorded was touched
+
+
+def test_a_line_cut_short_runs_its_cell_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    run_benchmark(["hold", "random"], ["flip"], out=tmp_path, **ARGS)
+    log = tmp_path / "cells.jsonl"
+    whole = log.read_text()
+    before = _trials(tmp_path)
+    first, second = whole.splitlines()
+    log.write_text(first + "\n" + second[: len(second) // 2])  # killed while writing the second cell
+    calls = _counting(monkeypatch)
+    run_benchmark(["hold", "random"], ["flip"], out=tmp_path, resume=True, **ARGS)
+    assert calls == ["flip"] and _trials(tmp_path) == before and len(log.read_text().splitlines()) == 2
+    log.write_text("not json\n" + whole)
+    with pytest.raises(DimeError, match="cells.jsonl: line 1 is not a finished cell"):
+        run_benchmark(["hold", "random"], ["flip"], out=tmp_path, resume=True, **ARGS)
+
+
+def test_ctrl_c_keeps_the_finished_cells(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    real = benchmark.evaluate
+
+    def interrupted_second(policy, task, *args, **kwargs):
+        if (tmp_path / "cells.jsonl").exists():
+            raise KeyboardInterrupt
+        return real(policy, task, *args, **kwargs)
+
+    monkeypatch.setattr(benchmark, "evaluate", interrupted_second)
+    result = run_benchmark(["hold", "random"], ["flip"], out=tmp_path, **ARGS)
+    assert result.interrupted and [(r.row, r.column) for r in result.runs] == [("hold", "flip")]
+    assert list(_trials(tmp_path)) == [("hold", "flip", 0)]
+    assert "| hold (first fingertips) |" in (tmp_path / "table.md").read_text()
+
+
+def test_cell_run_round_trips_through_json(tmp_path: Path) -> None:
+    result = run_benchmark(["hold"], ["spin"], **ARGS)
+    run = result.runs[0]
+    again = CellRun.from_json(json.loads(json.dumps(run.to_json())))
+    assert again.result.trials == run.result.trials and again.result.task == "spin"
+    assert (again.row, again.column, again.network) == ("hold", "spin", 0)
