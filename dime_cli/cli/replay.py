@@ -66,7 +66,7 @@ def replay(
 ) -> None:
     """Replay an episode's fingertip targets through the controller and check the outcome matches the recording.
 
-    Examples: `dime replay --info episodes/`; `dime replay episodes/rotate-....mcap --headless --speed 0`;
+    Examples: `dime replay --info episodes/`; `dime replay episodes/rotate-....mcap --headless` (lockstep, as fast as it computes);
     `dime replay --export npz episodes/ --out demos.npz`; `dime replay --repair episodes/x.mcap.part`.
     """
     modes = sum([info, export is not None, repair])
