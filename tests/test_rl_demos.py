@@ -12,6 +12,24 @@ from dime_cli.rl.demos import bundled_demos, load_joint_demos
 from dime_cli.rl.env import JointTargetEnv, RLEnvConfig
 
 
+def _replay(env: JointTargetEnv, actions: np.ndarray, seed: int) -> bool:
+    """Open-loop replay of one demonstration's actions for the environment's whole horizon; success?"""
+    env.reset(seed=seed)
+    info: dict = {}
+    for k in range(env.config.steps):
+        _, _, _, _, info = env.step(actions[min(k, len(actions) - 1)])
+    return bool(info["episode_summary"]["success"])
+
+
+def test_the_horizon_lets_the_slowest_demonstrated_spin_succeed() -> None:
+    env = JointTargetEnv(RLEnvConfig(task="spin"))
+    demos = load_joint_demos(bundled_demos("spin"), env, limit=6)
+    slow = demos.actions[demos.episode == 5]  # one of the three of 30 that need more than 6 s
+    assert _replay(env, slow, demos.seeds[5])
+    short = JointTargetEnv(RLEnvConfig(task="spin", horizon_s=6.0))
+    assert not _replay(short, slow, demos.seeds[5])
+
+
 def test_replaying_the_converted_actions_flips_the_block() -> None:
     env = JointTargetEnv(RLEnvConfig(task="flip"))
     demos = load_joint_demos(bundled_demos("flip"), env, limit=2)

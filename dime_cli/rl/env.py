@@ -34,9 +34,11 @@ ACTION_DIM = 16
 """One normalized joint target per hand joint (command order)."""
 POSITION_SCALE = 10.0
 """Positions enter the observation in decimetres, so every entry is of order one."""
-HORIZONS = {"flip": 2.5, "spin": 6.0, "rotate": 15.0}
-"""Default episode length per task (s): about 1.5 to 2x the bundled scripted demonstrations (flip 1.3 s, spin
-4.3 s, rotate median 10 s), so a policy as quick as the demonstrator has time to spare."""
+HORIZONS = {"flip": 2.5, "spin": 10.0, "rotate": 30.0}
+"""Default episode length per task (s): longer than every bundled scripted demonstration (flip 1.3-2.3 s, spin
+3.6-7.2 s, rotate 5.7-27.3 s), so a policy as quick as the demonstrator can succeed from every reset. Spin's is
+its task's time limit. Measured by replaying each demonstration's joint-target actions from its own reset seed
+(docs/rl.md): spin 27/30 succeed within the former 6 s and 30/30 within 10 s; rotate 5/30 within the former 15 s."""
 
 
 @dataclass
