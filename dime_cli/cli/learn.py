@@ -337,7 +337,7 @@ def table_(
 ) -> None:
     """The paper's Table I in simulation: baselines, the scripted operator and every learner on every task, as
     Markdown (with the paper's real-hand figures in a table of their own), CSV and a PNG chart."""
-    from dime_cli.learn.benchmark import BASELINE_ROWS, METHODS, CellRun, planned_runs, run_benchmark
+    from dime_cli.learn.benchmark import CellRun, planned_runs, run_benchmark
     from dime_cli.learn.runner import make_runner
 
     overrides: dict[str, dict[str, object]] = {}
@@ -347,7 +347,7 @@ def table_(
             raise DimeError(f"--option: expected METHOD.KEY=VALUE, got '{key}'")
         overrides.setdefault(m, {})[k] = value
     cols, rows = _split(tasks), _split(methods)
-    total = len(planned_runs(rows, cols, networks)) if all(m in METHODS or m in BASELINE_ROWS for m in rows) else None
+    total = len(planned_runs(rows, cols, networks))
     with make_runner(workers, ray_address) as runner, _progress() as bar:
         job = bar.add_task("table", total=total, info="")
 

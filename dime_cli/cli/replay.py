@@ -66,8 +66,8 @@ def replay(
 ) -> None:
     """Replay an episode's fingertip targets through the controller and check the outcome matches the recording.
 
-    Examples: `dime replay --info episodes/`; `dime replay episodes/rotate-....mcap --headless` (lockstep, as fast as it computes);
-    `dime replay --export npz episodes/ --out demos.npz`; `dime replay --repair episodes/x.mcap.part`.
+    Examples: `dime replay --info episodes/`; `dime replay episodes/rotate-....mcap --headless` (lockstep, as fast
+    as it computes); `dime replay --export npz episodes/ --out demos.npz`; `dime replay --repair episodes/x.mcap.part`.
     """
     modes = sum([info, export is not None, repair])
     if modes > 1:

@@ -152,7 +152,15 @@ def _networks(row: str, networks: int) -> list[int]:
 
 
 def planned_runs(methods: list[str], columns: list[str], networks: int) -> list[tuple[str, str, int]]:
-    """Every (row, column, network) a table runs, in run order."""
+    """Every (row, column, network) a table runs, in run order; an unknown row or column is a DimeError."""
+    bad = [m for m in methods if m not in METHODS and m not in BASELINE_ROWS] + [c for c in columns if c not in COLUMNS]
+    if bad:
+        raise DimeError(
+            f"unknown benchmark row or column '{bad[0]}' (rows: {', '.join([*BASELINE_ROWS, *METHODS])}; "
+            f"columns: {', '.join(COLUMNS)})"
+        )
+    if networks < 1:
+        raise DimeError(f"--networks: expected at least 1, got {networks}")
     return [(m, c, k) for m in methods for c in columns for k in _networks(m, networks)]
 
 
@@ -359,14 +367,7 @@ def run_benchmark(
     """
     from dime_cli.learn.evaluate import make_policy
 
-    bad = [m for m in methods if m not in METHODS and m not in BASELINE_ROWS] + [c for c in columns if c not in COLUMNS]
-    if bad:
-        raise DimeError(
-            f"unknown benchmark row or column '{bad[0]}' (rows: {', '.join([*BASELINE_ROWS, *METHODS])}; "
-            f"columns: {', '.join(COLUMNS)})"
-        )
-    if networks < 1:
-        raise DimeError(f"--networks: expected at least 1, got {networks}")
+    plan = planned_runs(methods, columns, networks)
     data_dir = Path(data_dir) if data_dir is not None else DATA_DIR
     overrides = overrides or {}
     settings = TableSettings(demos, trials, seed, stream_hz, privileged, str(data_dir), overrides)
@@ -392,7 +393,7 @@ def run_benchmark(
             progress(run)
 
     try:
-        for m, c, k in planned_runs(methods, columns, networks):
+        for m, c, k in plan:
             if folder is not None and (m, c, k) in folder.done:
                 finish(folder.done[(m, c, k)])
                 continue
