@@ -6,7 +6,9 @@ evaluated over ``trials`` seeded episodes (seeds ``seed``, ``seed + 1``, ...; th
 from 1000, so no evaluation episode starts where a demonstration did). A learned cell reports the mean success over
 its networks and their spread; a baseline row (hold, random, replay of demonstration 0) and the scripted operator are
 evaluated once on the same seeds. The paper's figures were measured on a real hand: they are a separate table, not
-a column of this one. Output: a Markdown table, a CSV (one row per network and cell) and a PNG bar chart.
+a column of this one. Output: a Markdown table, a CSV (one row per network and cell, with its training and
+evaluation seconds) and a PNG bar chart, rewritten from ``cells.jsonl``, the log every finished evaluation is
+appended to as it ends; a stopped table resumes from that log (:class:`TableFolder`).
 """
 
 from __future__ import annotations
