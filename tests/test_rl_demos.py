@@ -39,15 +39,9 @@ def test_replaying_the_converted_actions_flips_the_block() -> None:
     obs, _ = env.reset(seed=demos.seeds[0])
     # The hand starts in the recorded posture (the block's start pose follows the task's current reset ranges).
     np.testing.assert_allclose(obs[15:31], demos.obs[demos.episode == 0][0][15:31], atol=1e-3)
-    info: dict = {}
-    for k in range(env.config.steps):
-        _, _, _, _, info = env.step(acts[min(k, len(acts) - 1)])
-    assert info["episode_summary"]["success"]
+    assert _replay(env, acts, demos.seeds[0])
     # The hold baseline from the same start does not flip it.
-    env.reset(seed=demos.seeds[0])
-    for _ in range(env.config.steps):
-        _, _, _, _, info = env.step(np.zeros(16))
-    assert not info["episode_summary"]["success"]
+    assert not _replay(env, np.zeros((1, 16)), demos.seeds[0])
 
 
 def test_episodes_of_another_task_are_refused(tmp_path: Path) -> None:

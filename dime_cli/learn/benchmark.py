@@ -201,11 +201,13 @@ class TableFolder:
             try:
                 run = CellRun.from_json(json.loads(line))
             except (ValueError, KeyError, TypeError):
-                if n == len(lines):  # a line cut short by a kill: that cell runs again
+                if n == len(lines):  # a line cut short by a kill: drop it (atomically), and its cell runs again
+                    tmp = self.log.with_name(self.log.name + ".tmp")
+                    tmp.write_text("".join(json.dumps(r.to_json()) + "\n" for r in self.done.values()))
+                    tmp.replace(self.log)
                     break
                 raise DimeError(f"{self.log}: line {n} is not a finished cell") from None
             self.done[(run.row, run.column, run.network)] = run
-        self.log.write_text("".join(json.dumps(r.to_json()) + "\n" for r in self.done.values()))
 
     def add(self, run: CellRun) -> None:
         """Append a finished cell to the log (flushed to disk) and keep it."""
