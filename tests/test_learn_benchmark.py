@@ -49,7 +49,7 @@ def test_resume_runs_only_the_missing_cells(tmp_path: Path, monkeypatch: pytest.
     assert resumed.to_markdown() == full.to_markdown()
     assert (parts / "table.md").read_text() == (straight / "table.md").read_text()
     header = (parts / "table.csv").read_text().splitlines()[0]
-    assert header.endswith("train_s,eval_s") and len((parts / "table.csv").read_text().splitlines()) == 3
+    assert header.endswith("train_s,eval_s,judged_on") and len((parts / "table.csv").read_text().splitlines()) == 3
 
 
 def test_a_folder_with_cells_needs_resume_and_the_same_settings(tmp_path: Path) -> None:
@@ -98,3 +98,19 @@ def test_cell_run_round_trips_through_json(tmp_path: Path) -> None:
     again = CellRun.from_json(json.loads(json.dumps(run.to_json())))
     assert again.result.trials == run.result.trials and again.result.task == "spin"
     assert (again.row, again.column, again.network) == ("hold", "spin", 0)
+
+
+def test_rotate_90_is_judged_on_the_rotate_180_episodes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """One evaluation per row gives both rotate cells, and the Rotate 90 cell is the one its own evaluation gives."""
+    own = run_benchmark(["scripted"], ["rotate90"], **ARGS)
+    calls = _counting(monkeypatch)
+    both = run_benchmark(["hold", "scripted"], ["rotate90", "rotate180"], out=tmp_path, **ARGS)
+    assert calls == ["rotate", "rotate"]  # one per row, not one per cell
+    runs = {(r.row, r.column): r for r in both.runs}
+    assert runs[("scripted", "rotate90")].result.trials == own.runs[0].result.trials
+    assert runs[("scripted", "rotate90")].judged_on == "rotate180" and runs[("scripted", "rotate90")].eval_s == 0
+    assert runs[("scripted", "rotate180")].judged_on == "" and both.columns() == ["rotate90", "rotate180"]
+    assert [t.outcome for t in own.runs[0].result.trials] == ["success", "success"]
+    resumed = run_benchmark(["hold", "scripted"], ["rotate90", "rotate180"], out=tmp_path, resume=True, **ARGS)
+    assert calls == ["rotate", "rotate"] and resumed.to_markdown() == both.to_markdown()
+    assert "rotate180" in (tmp_path / "table.csv").read_text().splitlines()[1]  # judged_on, in the CSV

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from dime_cli.errors import ConfigError
 from dime_cli.learn.baselines import RandomPolicy
 from dime_cli.learn.rollout import SimConfig
 from dime_cli.learn.runner import ProcessRunner, RolloutJob, SerialRunner, make_runner
@@ -66,3 +68,31 @@ def test_ray_returns_the_serial_results(local_ray: str) -> None:
     serial = SerialRunner().run(_policy(), jobs)
     with RayRunner(local_ray, workers=2) as runner:
         _same(serial, runner.run(_policy(), jobs))
+
+
+def test_a_goal_judged_on_a_larger_goals_rollout_gets_its_own_rollouts_outcome() -> None:
+    """Rotate by 15 degrees judged on the rollouts of rotate by 45: the outcomes of its own rollouts, trial for
+    trial (successes, drops and timeouts), in this process and in workers."""
+    short = {"time_limit": 4.0}
+    small, large = {**short, "target_angle_deg": 15.0}, {**short, "target_angle_deg": 45.0}
+    cfg = SimConfig(action_hz=5.0)
+    policy = RandomPolicy("rotate", np.tile([-0.06, -0.06, 0.0], 4), np.tile([0.12, 0.06, 0.08], 4))
+    seeds = range(8)
+    own = SerialRunner().run(policy, [RolloutJob("rotate", s, small, cfg) for s in seeds])
+    shared_jobs = [RolloutJob("rotate", s, large, cfg, also=(small,)) for s in seeds]
+    with ProcessRunner(2) as runner:
+        shared = runner.run(policy, shared_jobs)
+    assert [r.also for r in shared] == [[r.trial] for r in own]
+    outcomes = {r.trial.outcome for r in own}
+    assert len(outcomes) >= 2, outcomes  # the comparison covers more than one way of ending
+    assert all(s.trial.time >= o.trial.time for s, o in zip(shared, own, strict=True))
+
+
+def test_a_goal_that_cannot_be_judged_on_the_rollout_is_refused() -> None:
+    job = RolloutJob("rotate", 0, {"target_angle_deg": 45.0}, SimConfig(), also=({"target_angle_deg": 90.0},))
+    with pytest.raises(ConfigError, match="cannot be judged on the rollouts of rotate"):
+        SerialRunner().run(_policy_rotate(), [job])
+
+
+def _policy_rotate() -> RandomPolicy:
+    return RandomPolicy("rotate", np.full(12, -0.02), np.full(12, 0.12))

@@ -477,3 +477,14 @@ def test_the_light_name_list_matches_the_registry() -> None:
 
     assert list(tasknames.TASKS) == TASKS.names()  # what --help lists is what make_task builds
     assert all(base in TASKS for base, _ in tasknames.VARIANTS.values())
+
+
+def test_a_smaller_turn_is_judged_on_a_larger_ones_rollouts_and_nothing_else() -> None:
+    ninety, half = make_task("rotate", target_angle_deg=90.0), make_task("rotate", target_angle_deg=180.0)
+    assert ninety.implied_by(half) and ninety.implied_by(make_task("rotate", target_angle_deg=90.0))
+    assert not half.implied_by(ninety)  # a cube turned 90 degrees has not turned 180
+    assert not ninety.implied_by(make_task("rotate", target_angle_deg=180.0, friction=0.5))  # other physics
+    assert not ninety.implied_by(make_task("rotate", target_angle_deg=180.0, direction=-1))  # the other way
+    assert not ninety.implied_by(make_task("rotate", target_angle_deg=180.0, time_limit=30.0))
+    assert not make_task("spin").implied_by(make_task("spin", target_angle_deg=240.0))  # a band, not a threshold
+    assert not make_task("flip").implied_by(make_task("flip"))

@@ -41,6 +41,13 @@ COLUMNS: dict[str, tuple[str, str, dict[str, Any]]] = {
 }
 """Benchmark column -> (heading, task, task options)."""
 
+JUDGED_ON: dict[str, str] = {"rotate90": "rotate180"}
+"""Column -> the column whose episodes also judge it when a table has both. A Rotate 90 trial is the start of the
+Rotate 180 trial from the same seed (no policy sees the goal, and a cube turned 180 degrees has turned 90:
+``Task.implied_by``), so one rollout gives both cells the outcomes their own evaluations would (tested): it saves
+the Rotate 90 evaluations, a third of the table's time. Such a cell's ``eval_s`` is 0 and ``judged_on`` names
+the column."""
+
 BASELINE_ROWS: dict[str, str] = {
     "hold": "hold (first fingertips)",
     "random": "random targets in the demos' box, 5 Hz",
@@ -120,7 +127,9 @@ class CellRun:
     train_s: float
     """Seconds spent making the policy: training the network (a baseline's is loading its demonstrations)."""
     eval_s: float
-    """Seconds spent evaluating it."""
+    """Seconds spent evaluating it (0 when judged on another column's episodes)."""
+    judged_on: str = ""
+    """The column whose episodes judged it (:data:`JUDGED_ON`); empty: its own."""
 
     def to_json(self) -> dict[str, Any]:
         """One line of ``cells.jsonl``."""
@@ -134,6 +143,7 @@ class CellRun:
             "policy": r.policy,
             "train_s": round(self.train_s, 3),
             "eval_s": round(self.eval_s, 3),
+            "judged_on": self.judged_on,
             "trials": [asdict(t) for t in r.trials],
         }
 
@@ -143,7 +153,10 @@ class CellRun:
         result = EvalResult(
             data["task"], dict(data["task_options"]), data["policy"], [TrialResult(**t) for t in data["trials"]]
         )
-        return cls(data["row"], data["column"], int(data["network"]), result, data["train_s"], data["eval_s"])
+        return cls(
+            data["row"], data["column"], int(data["network"]), result, data["train_s"], data["eval_s"],
+            data.get("judged_on", ""),
+        )  # fmt: skip
 
 
 def _networks(row: str, networks: int) -> list[int]:
@@ -300,13 +313,13 @@ class BenchmarkResult:
             w = csv.writer(fh)
             w.writerow(
                 ["row", "column", "task", "network", "trials", "successes", "success_rate", "demos", "seed"]
-                + ["train_s", "eval_s"]
+                + ["train_s", "eval_s", "judged_on"]
             )
             for run in self.runs:
                 r = run.result
                 w.writerow(
                     [run.row, run.column, r.task, run.network, len(r.trials), r.successes, f"{r.success_rate:.4f}"]
-                    + [self.demos, self.seed, f"{run.train_s:.1f}", f"{run.eval_s:.1f}"]
+                    + [self.demos, self.seed, f"{run.train_s:.1f}", f"{run.eval_s:.1f}", run.judged_on]
                 )
         if not chart or not self.cells:
             return [md, path_csv]
@@ -396,11 +409,21 @@ def run_benchmark(
         if progress is not None:
             progress(run)
 
+    def done(m: str, c: str, k: int) -> bool:
+        return folder is not None and (m, c, k) in folder.done
+
+    def later(m: str, c: str, k: int) -> bool:
+        """Judged on the episodes of a column of this table that is still to run."""
+        return JUDGED_ON.get(c) in columns and not done(m, JUDGED_ON[c], k)
+
     try:
         for m, c, k in plan:
             if folder is not None and (m, c, k) in folder.done:
                 finish(folder.done[(m, c, k)])
                 continue
+            if later(m, c, k):
+                continue  # finished with the column it is judged on
+            judged = [j for j, on in JUDGED_ON.items() if on == c and j in columns and not done(m, j, k)]
             _, task, task_options = COLUMNS[c]
             start = time.perf_counter()
             if m in BASELINE_ROWS:
@@ -414,11 +437,14 @@ def run_benchmark(
             trained = time.perf_counter()
             r = evaluate(
                 policy, task, trials, seed, task_options, hz, stream_hz=stream_hz, privileged=privileged,
-                runner=runner,
+                runner=runner, also=[COLUMNS[j][2] for j in judged],
             )  # fmt: skip
             if r.interrupted:
                 raise KeyboardInterrupt
-            finish(CellRun(m, c, k, r, trained - start, time.perf_counter() - trained))
+            evaluated = time.perf_counter()
+            for j, judged_result in zip(judged, r.also, strict=True):
+                finish(CellRun(m, j, k, judged_result, trained - start, 0.0, judged_on=c))
+            finish(CellRun(m, c, k, r, trained - start, evaluated - trained))
     except KeyboardInterrupt:
         result.interrupted = True
         if folder is not None:

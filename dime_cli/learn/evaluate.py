@@ -8,7 +8,7 @@ camera, the size its demonstrations had).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,6 +55,8 @@ class EvalResult:
     """Every trial."""
     interrupted: bool = False
     """Ctrl-C ended the evaluation: ``trials`` holds the trials completed before it (the one running is dropped)."""
+    also: list[EvalResult] = field(default_factory=list)
+    """The same trials judged by each of ``evaluate``'s ``also`` goals (their own task options), in their order."""
 
     @property
     def successes(self) -> int:
@@ -131,9 +133,14 @@ def evaluate(
     privileged: bool = False,
     runner: Runner | None = None,
     video_size: tuple[int, int] = VIDEO_SIZE,
+    also: Sequence[dict[str, Any]] = (),
 ) -> EvalResult:
     """Run ``trials`` seeded episodes of ``policy`` on ``task``; ``video`` records the first ``video_trials``
     (``video_size`` frames at the camera rate).
+
+    ``also``: task options of other goals judged on the same episodes (goals the main one implies, as Rotate 90
+    on Rotate 180's episodes: ``Task.implied_by``); their results, the same as their own evaluation would give,
+    are in ``EvalResult.also``.
 
     ``stream_hz``: targets between two actions stream linearly at this rate (0 holds each action).
     ``privileged``: the policy observes the exact object position instead of the tracker's reports.
@@ -145,27 +152,38 @@ def evaluate(
         action_hz=action_hz, image_size=policy_image_size(policy), stream_hz=stream_hz, ramp=ramp, privileged=privileged
     )
     sim = TaskSim(task, options, config)
+    goals = tuple(dict(g) for g in also)
     result = EvalResult(task, dict(options or {}), policy.kind)
+    result.also = [EvalResult(task, dict(g), policy.kind) for g in goals]
     filmed = min(video_trials, trials) if video is not None else 0
-    done: dict[int, TrialResult] = {}
+    done: dict[int, RolloutResult] = {}
+
+    def keep(runs: Iterable[RolloutResult]) -> None:
+        for r in runs:
+            result.trials.append(r.trial)
+            for judged, trial in zip(result.also, r.also, strict=True):
+                judged.trials.append(trial)
 
     def tick(i: int, r: RolloutResult) -> None:
-        done[i] = r.trial
+        done[i] = r
         if progress is not None:
             progress(filmed + len(done) - 1, r.trial)
 
     try:
         try:
             policy.check(sim.reset(seed))  # refuse a policy of another task before running anything
+            for g in goals:
+                sim.judge(g)  # and a goal that cannot be judged on these episodes
             if video is not None:
-                _filmed(sim, policy, seed, filmed, video, video_size, progress, result.trials)
+                _filmed(sim, policy, seed, filmed, video, video_size, progress, goals, keep)
         finally:
             sim.close()
-        jobs = [RolloutJob(task, seed + i, dict(options or {}), config) for i in range(filmed, trials)]
-        result.trials.extend(r.trial for r in (runner or SerialRunner()).run(policy, jobs, tick))
+        jobs = [RolloutJob(task, seed + i, dict(options or {}), config, also=goals) for i in range(filmed, trials)]
+        keep((runner or SerialRunner()).run(policy, jobs, tick))
     except KeyboardInterrupt:
-        result.trials.extend(done[i] for i in sorted(done))
-        result.interrupted = True
+        keep(done[i] for i in sorted(done))
+        for r in (result, *result.also):
+            r.interrupted = True
         interrupts.note(f"{len(result.trials)} of {trials} trials" + (f", the video {video}" if video else ""))
     return result
 
@@ -178,7 +196,8 @@ def _filmed(
     video: Path,
     size: tuple[int, int],
     progress: Callable[[int, TrialResult], None] | None,
-    into: list[TrialResult],
+    goals: tuple[dict[str, Any], ...],
+    keep: Callable[[list[RolloutResult]], None],
 ) -> None:
     """The first ``count`` trials in this process, filmed at the camera rate; Ctrl-C keeps the video of what ran."""
     from dime_cli.render import SceneVideo
@@ -189,8 +208,8 @@ def _filmed(
     try:
         for i in range(count):
             film.start(f"{sim.task_name} seed {seed + i}")
-            r = run_episode(sim, policy, RolloutJob(sim.task_name, seed + i, sim.options, sim.sim_config))
-            into.append(r.trial)
+            r = run_episode(sim, policy, RolloutJob(sim.task_name, seed + i, sim.options, sim.sim_config, also=goals))
+            keep([r])
             # Go on briefly past the outcome (the hand holding where it is), for the video only.
             film.caption = f"{sim.task_name} seed {seed + i}  {r.trial.outcome.upper()} at {r.trial.time:.2f} s"
             for _ in range(max(1, math.ceil(VIDEO_AFTER_S * sim.config.action_hz))):

@@ -17,7 +17,7 @@ from dime_cli.errors import ConfigError
 from dime_cli.learn.policy import Observation
 from dime_cli.loop.core import HandLoop, LoopConfig
 from dime_cli.rates import CONTROL_HZ, SETTLE_S, TARGET_HZ, TRANSITION_HZ
-from dime_cli.tasks import TaskStatus
+from dime_cli.tasks import Task, TaskStatus, make_task
 from dime_cli.tasks.tracker import ObjectTracker, TrackerConfig
 
 __all__ = ["SETTLE_S", "SimConfig", "TaskSim"]
@@ -77,6 +77,7 @@ class TaskSim(HandLoop):
         self.tracker = ObjectTracker(self.sim_config.tracker)
         """What a camera-based tracker reports of the object (fed the exact position every control period)."""
         self.state_hooks.append(lambda _: self.tracker.record(self.time, self.object_position()))
+        self._judges: dict[str, Task] = {}
 
     @property
     def status(self) -> TaskStatus | None:
@@ -106,6 +107,22 @@ class TaskSim(HandLoop):
             self.backend.read().q.copy(),  # the scene's hand: the loop runs on the simulated backend
             self.data.xquat[self.task.body_id].copy(),
         )
+
+    def judge(self, options: dict[str, Any]) -> Task:
+        """This scene's task with other ``options`` (another goal), bound to this scene, to be judged on its
+        rollouts; a task that :meth:`Task.implied_by` refuses is a ConfigError naming both."""
+        key = repr(sorted(options.items()))
+        if key not in self._judges:
+            assert self.task is not None
+            other = make_task(self.task_name, **options)
+            if not other.implied_by(self.task):
+                raise ConfigError(
+                    f"{self.task_name} with {options} cannot be judged on the rollouts of {self.task_name} with "
+                    f"{self.options}: only a goal the main one implies, with the same scene, can"
+                )
+            other.bind(self.model, self.desc)
+            self._judges[key] = other
+        return self._judges[key]
 
     def step(self, targets: np.ndarray | None = None, stop_on_done: bool = True) -> TaskStatus:  # type: ignore[override]
         """One policy action (see ``HandLoop.act``); without targets, one control period."""

@@ -83,6 +83,10 @@ class RolloutJob:
     noise_seed: int | None = None
     """Seed of a :class:`StochasticPolicy`'s draws (RL sampling: a generator seeded by this job alone, so a draw
     does not depend on the runner); None: the policy's deterministic action (a Gaussian policy's mean)."""
+    also: tuple[dict[str, Any], ...] = ()
+    """Other goals judged on this same rollout: task options of goals the main one implies (``Task.implied_by``:
+    Rotate 90 on a Rotate 180 rollout); each gets the outcome its own rollout would have had, in
+    ``RolloutResult.also``."""
 
 
 @dataclass
@@ -128,6 +132,8 @@ class RolloutResult:
     """How the episode ended."""
     trajectory: Trajectory | None = None
     """Its steps, when the job asked for them."""
+    also: list[TrialResult] = field(default_factory=list)
+    """How the episode ended for each of the job's ``also`` goals, in their order."""
 
 
 _SIMS: dict[str, TaskSim] = {}
@@ -153,9 +159,48 @@ def _actor(policy: Policy, noise_seed: int | None) -> Callable[[Observation], tu
     return lambda obs: policy.sample(obs, rng)
 
 
+class _Judge:
+    """Another goal judged on a rollout, every control period from the reset until its own episode would end."""
+
+    def __init__(self, sim: TaskSim, options: dict[str, Any], seed: int) -> None:
+        self.sim, self.task, self.seed = sim, sim.judge(options), seed
+        self.task.reset_trackers(sim.data)
+        self.trial: TrialResult | None = None
+
+    def see(self, _state: object) -> None:
+        if self.trial is None:
+            status = self.task.status(self.sim.data)
+            if status.done:
+                self.trial = _trial(self.seed, status.success, status)
+
+    def result(self) -> TrialResult:
+        if self.trial is None:
+            raise DimeError(f"{self.task.name}: the main goal ended before a goal it implies (a bug in implied_by)")
+        return self.trial
+
+
+def _trial(seed: int, succeeded: bool, status: TaskStatus) -> TrialResult:
+    outcome = "success" if succeeded else "dropped" if status.dropped else "timeout"
+    return TrialResult(seed, outcome, round(status.time, 3), round(float(np.degrees(status.state.angle)), 2))
+
+
 def run_episode(sim: TaskSim, policy: Policy, job: RolloutJob) -> RolloutResult:
-    """One seeded episode of ``policy`` in ``sim``, until the job's action space ends it."""
+    """One seeded episode of ``policy`` in ``sim``, until the job's action space ends it (and the outcome of
+    each of the job's ``also`` goals on it)."""
     obs = sim.reset(job.seed)
+    judges = [_Judge(sim, options, job.seed) for options in job.also]
+    for judge in judges:
+        sim.state_hooks.append(judge.see)
+    try:
+        result = _episode(sim, policy, job, obs)
+    finally:
+        for judge in judges:
+            sim.state_hooks.remove(judge.see)
+    result.also = [judge.result() for judge in judges]
+    return result
+
+
+def _episode(sim: TaskSim, policy: Policy, job: RolloutJob, obs: Observation) -> RolloutResult:
     policy.reset()
     act = _actor(policy, job.noise_seed)
     seen: list[Observation] = []
@@ -176,8 +221,7 @@ def run_episode(sim: TaskSim, policy: Policy, job: RolloutJob) -> RolloutResult:
         if job.space.ends(steps, status):
             break
         obs = sim.observe()
-    outcome = "success" if succeeded else "dropped" if status.dropped else "timeout"
-    trial = TrialResult(job.seed, outcome, round(status.time, 3), round(float(np.degrees(status.state.angle)), 2))
+    trial = _trial(job.seed, succeeded, status)
     if not job.trajectory:
         return RolloutResult(trial)
     return RolloutResult(trial, _trajectory(seen, actions, log_probs if job.noise_seed is not None else None, terms))

@@ -166,6 +166,13 @@ class Task(ABC):
     def is_dropped(self, state: ObjectState) -> bool:
         """The object has fallen off the hand."""
 
+    def implied_by(self, main: Task) -> bool:
+        """Whether this task can be judged on ``main``'s rollouts: both build the same scene with the same physics,
+        drop rule and time limit, and an episode that succeeds at ``main`` has succeeded here no later. Then one
+        rollout of ``main`` also gives this task's outcome (``RolloutJob.also``), the same as its own rollout would:
+        a policy that does not see the goal acts alike until this task's episode ends. No, by default."""
+        return False
+
     # ---- shared machinery ----
     def scene_spec(self, desc: HandDescription) -> mujoco.MjSpec:
         """The hand scene with the palm-centre site and this task's object."""

@@ -9,7 +9,7 @@ tilts on an edge does not corrupt the count.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -167,3 +167,11 @@ class RotateTask(Task):
 
     def is_dropped(self, state: ObjectState) -> bool:
         return self._dropped_off_hand(state)
+
+    def implied_by(self, main: Task) -> bool:
+        """A smaller turn the same way, all else equal: a cube turned 180 degrees and held has turned 90 degrees and
+        held (the accumulated angle is continuous), so Rotate 90 is judged on Rotate 180's rollouts."""
+        if not isinstance(main, RotateTask):
+            return False
+        smaller = replace(self.config, target_angle_deg=main.config.target_angle_deg)
+        return smaller == main.config and self.config.target_angle_deg <= main.config.target_angle_deg
