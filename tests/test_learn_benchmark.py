@@ -7,9 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from dime_cli import interrupts
 from dime_cli.errors import DimeError
 from dime_cli.learn import benchmark
 from dime_cli.learn.benchmark import CellRun, planned_runs, run_benchmark
+from dime_cli.learn.runner import SerialRunner
 
 ARGS = {"demos": 2, "trials": 2, "seed": 0, "networks": 2}
 
@@ -114,3 +116,25 @@ def test_rotate_90_is_judged_on_the_rotate_180_episodes(tmp_path: Path, monkeypa
     resumed = run_benchmark(["hold", "scripted"], ["rotate90", "rotate180"], out=tmp_path, resume=True, **ARGS)
     assert calls == ["rotate", "rotate"] and resumed.to_markdown() == both.to_markdown()
     assert "rotate180" in (tmp_path / "table.csv").read_text().splitlines()[1]  # judged_on, in the CSV
+
+
+class _StopsOnSecondBatch(SerialRunner):
+    """Ctrl-C inside the second evaluation, after its first trial."""
+
+    def __init__(self) -> None:
+        self.batches = 0
+
+    def run(self, policy, jobs, progress=None):
+        self.batches += 1
+        if self.batches == 2:
+            super().run(policy, jobs[:1], progress)
+            raise KeyboardInterrupt
+        return super().run(policy, jobs, progress)
+
+
+def test_ctrl_c_inside_an_evaluation_says_only_what_the_table_kept(tmp_path: Path) -> None:
+    interrupts.reset()
+    result = run_benchmark(["hold", "random"], ["flip"], out=tmp_path, runner=_StopsOnSecondBatch(), **ARGS)
+    assert result.interrupted and list(_trials(tmp_path)) == [("hold", "flip", 0)]
+    assert interrupts.summary() == f"kept 1 finished cell in {tmp_path / 'cells.jsonl'}"  # not the dropped trial
+    interrupts.reset()

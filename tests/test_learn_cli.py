@@ -30,6 +30,24 @@ def test_eval_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert data["policy"] == "scripted" and data["trials"] == 1 and len(data["wilson95"]) == 2
 
 
+def test_ctrl_c_in_eval_says_how_many_trials_it_kept(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from dime_cli.learn import runner
+
+    real = runner.SerialRunner.run
+
+    def stops_after_one(self, policy, jobs, progress=None):
+        real(self, policy, jobs[:1], progress)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner.SerialRunner, "run", stops_after_one)
+    assert main(["eval", "--policy", "scripted", "--task", "flip", "--trials", "3", "--workers", "1"]) == 130
+    captured = capsys.readouterr()
+    assert "interrupted after 1 of 3 trials" in captured.out
+    assert captured.err.strip().splitlines()[-1] == "interrupted: kept 1 of 3 trials"
+
+
 @pytest.mark.parametrize(
     "method,extra",
     [

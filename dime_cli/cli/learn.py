@@ -10,6 +10,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from dime_cli import interrupts
 from dime_cli.cli import app
 from dime_cli.cli import options as o
 from dime_cli.console import plural, print_json, progress
@@ -17,6 +18,7 @@ from dime_cli.console import stdout as console
 from dime_cli.errors import DimeError
 
 if TYPE_CHECKING:
+    from dime_cli.learn.evaluate import EvalResult
     from dime_cli.learn.runner import Runner
 
 
@@ -170,6 +172,12 @@ def _default_epochs(method: str, opts: dict[str, object]) -> int:
     return int(preset.get("epochs", 30 if method == "vbc" else BCConfig().epochs))  # type: ignore[call-overload]
 
 
+def _note_kept(result: EvalResult, trials: int, video: Path | None) -> None:
+    """After Ctrl-C: the trials (and video) an interrupted evaluation kept, for the last line."""
+    if result.interrupted:
+        interrupts.note(f"{len(result.trials)} of {trials} trials" + (f", the video {video}" if video else ""))
+
+
 @app.command("eval")
 def eval_(
     policy: str = typer.Option(
@@ -243,7 +251,9 @@ def eval_(
             )
 
         if as_json:
-            print_json(run().to_dict())
+            result = run()
+            _note_kept(result, trials, video)
+            print_json(result.to_dict())
             return
         with _progress() as bar:
             job = bar.add_task(f"eval {pol.kind} on {task}", total=trials, info="")
@@ -254,6 +264,7 @@ def eval_(
                 bar.update(job, advance=1, info=f"{wins[0]} succeeded")
 
             result = run(tick)
+    _note_kept(result, trials, video)
     lo, hi = result.interval
     stopped = f" (interrupted after {len(result.trials)} of {trials} trials)" if result.interrupted else ""
     seen = "exact object position" if privileged else "tracked object position"

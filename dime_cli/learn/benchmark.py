@@ -448,7 +448,8 @@ def run_benchmark(
     except KeyboardInterrupt:
         result.interrupted = True
         if folder is not None:
-            interrupts.note(f"{len(folder.done)} finished cells in {folder.log}")
+            n = len(folder.done)
+            interrupts.note(f"{n} finished {'cell' if n == 1 else 'cells'} in {folder.log}")
     if folder is not None:
         result.write(folder.out)
     return result

@@ -184,7 +184,7 @@ def evaluate(
         keep(done[i] for i in sorted(done))
         for r in (result, *result.also):
             r.interrupted = True
-        interrupts.note(f"{len(result.trials)} of {trials} trials" + (f", the video {video}" if video else ""))
+        interrupts.note()  # what was kept is the caller's to say (a table drops the cell that was running)
     return result
 
 
