@@ -70,3 +70,21 @@ def test_visual_bc(tmp_path: Path) -> None:
         policy.act(Observation(demo.states[0], "rotate"))
     with pytest.raises(ConfigError, match="needs robot images"):
         VisualBCPolicy.train(demonstrations(), BCConfig(epochs=1))
+
+
+@pytest.mark.parametrize("visual", [False, True])
+def test_a_training_seed_gives_one_network_whatever_ran_before(visual: bool) -> None:
+    """The initial weights come from the config's seed, not from torch's global generator as earlier work left it
+    (a table trains its networks one after the other in one process)."""
+    import torch
+
+    demo = demonstrations(images=visual, episodes=2)
+    learner = VisualBCPolicy if visual else BCPolicy
+    config = {"epochs": 1, "batch_size": 16, "image_size": 32} if visual else {"epochs": 1, "hidden": [32]}
+    first = learner.train(demo, BCConfig(seed=3, **config))
+    torch.rand(1000)  # other work draws from the global generator
+    again = learner.train(demo, BCConfig(seed=3, **config))
+    other = learner.train(demo, BCConfig(seed=4, **config))
+    weights = [p.detach().numpy() for p in first.net.parameters()]
+    assert all(np.array_equal(a, p.detach().numpy()) for a, p in zip(weights, again.net.parameters(), strict=True))
+    assert not all(np.array_equal(a, p.detach().numpy()) for a, p in zip(weights, other.net.parameters(), strict=True))

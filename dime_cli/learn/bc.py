@@ -181,6 +181,7 @@ class BCPolicy(_ChunkedPolicy):
         """Fit on the demonstrations' (state, action) transitions."""
         config = config or BCConfig()
         targets = chunk_targets(demos.actions, demos.episode, config.chunk)
+        seed_everything(config.seed)  # the initial weights are the seed's, whatever the process ran before
         policy = cls(
             demos.task,
             config,
@@ -269,6 +270,7 @@ class VisualBCPolicy(_ChunkedPolicy):
             raise ConfigError(f"visual BC needs robot images; the '{demos.task}' demonstrations have none")
         config = config or BCConfig(epochs=30)
         config.source_image_size = int(demos.images.shape[1])
+        seed_everything(config.seed)  # the initial weights are the seed's, whatever the process ran before
         policy = cls(demos.task, config, _Scaler.fit(demos.actions, config.normalize))
         a = policy.a_scale
         y = (chunk_targets(demos.actions, demos.episode, config.chunk) - np.tile(a.mean, config.chunk)) / np.tile(
