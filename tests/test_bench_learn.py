@@ -15,3 +15,5 @@ def test_quick_bench() -> None:
     rollouts = [f for f in report.figures if f.name.startswith("rollouts")]
     assert [f.name.split(",")[1].strip().split()[0] for f in rollouts] == ["1", "2"]
     assert rollouts[0].ratio == 1.0 and all(f.value > 0 and f.unit == "trials/s" for f in rollouts)
+    judged = [f for f in report.figures if f.name.startswith("Rotate 90 + 180")]
+    assert len(judged) == 1 and judged[0].met is True and judged[0].ratio is not None and judged[0].ratio > 0

@@ -76,8 +76,39 @@ def run(quick: bool = False) -> BenchReport:
                 "(the auto threshold picks between them)"
             )
     _rollouts(report, quick)
+    _judged_on(report, quick)
     _byol(report, quick)
     return report
+
+
+def _judged_on(report: BenchReport, quick: bool) -> None:
+    """Table I's two rotate cells from one rollout per trial (Rotate 90 judged on Rotate 180's episodes) against
+    their two evaluations, on the same seeds with the scripted operator (it turns the cube 90 degrees in some trials
+    of the shortened limit and 180 in fewer, as a learner does)."""
+    from dime_cli.learn.evaluate import evaluate
+    from dime_cli.learn.scripted import ScriptedPolicy
+
+    policy, trials, limit = ScriptedPolicy("rotate"), (1 if quick else 4), (6.0 if quick else 20.0)
+    ninety, half = {"time_limit": limit, "target_angle_deg": 90.0}, {"time_limit": limit, "target_angle_deg": 180.0}
+    t0 = time.perf_counter()
+    own = evaluate(policy, "rotate", trials, 9000, ninety, 30.0)
+    evaluate(policy, "rotate", trials, 9000, half, 30.0)
+    two = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    shared = evaluate(policy, "rotate", trials, 9000, half, 30.0, also=[ninety])
+    one = time.perf_counter() - t0
+    same = shared.also[0].trials == own.trials
+    report.add(
+        f"Rotate 90 + 180 cells, Rotate 90 judged on the 180 episodes ({trials} scripted trials of {limit:g} s)",
+        one,
+        "s",
+        "the two cells evaluated one after the other",
+        one / two,
+        "identical Rotate 90 trials",
+        same,
+    )
+    outcomes = ", ".join(f"{t.outcome} {t.time:.1f} s" for t in own.trials)
+    report.notes.append(f"Rotate 90 trials, as judged on their own episodes and on the 180 ones: {outcomes}")
 
 
 def _byol(report: BenchReport, quick: bool) -> None:
