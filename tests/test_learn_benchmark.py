@@ -110,7 +110,8 @@ def test_rotate_90_is_judged_on_the_rotate_180_episodes(tmp_path: Path, monkeypa
     assert calls == ["rotate", "rotate"]  # one per row, not one per cell
     runs = {(r.row, r.column): r for r in both.runs}
     assert runs[("scripted", "rotate90")].result.trials == own.runs[0].result.trials
-    assert runs[("scripted", "rotate90")].judged_on == "rotate180" and runs[("scripted", "rotate90")].eval_s == 0
+    judged = runs[("scripted", "rotate90")]
+    assert judged.judged_on == "rotate180" and judged.eval_s == 0 and judged.train_s == 0
     assert runs[("scripted", "rotate180")].judged_on == "" and both.columns() == ["rotate90", "rotate180"]
     assert [t.outcome for t in own.runs[0].result.trials] == ["success", "success"]
     resumed = run_benchmark(["hold", "scripted"], ["rotate90", "rotate180"], out=tmp_path, resume=True, **ARGS)

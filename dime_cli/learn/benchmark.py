@@ -45,8 +45,8 @@ JUDGED_ON: dict[str, str] = {"rotate90": "rotate180"}
 """Column -> the column whose episodes also judge it when a table has both. A Rotate 90 trial is the start of the
 Rotate 180 trial from the same seed (no policy sees the goal, and a cube turned 180 degrees has turned 90:
 ``Task.implied_by``), so one rollout gives both cells the outcomes their own evaluations would (tested): it saves
-the Rotate 90 evaluations, a third of the table's time. Such a cell's ``eval_s`` is 0 and ``judged_on`` names
-the column."""
+the Rotate 90 evaluations, a third of the table's time. Such a cell's ``train_s`` and ``eval_s`` are 0 (its
+network and its episodes are the main cell's) and ``judged_on`` names the column."""
 
 BASELINE_ROWS: dict[str, str] = {
     "hold": "hold (first fingertips)",
@@ -127,7 +127,7 @@ class CellRun:
     train_s: float
     """Seconds spent making the policy: training the network (a baseline's is loading its demonstrations)."""
     eval_s: float
-    """Seconds spent evaluating it (0 when judged on another column's episodes)."""
+    """Seconds spent evaluating it (0 when judged on another column's episodes, as is ``train_s``)."""
     judged_on: str = ""
     """The column whose episodes judged it (:data:`JUDGED_ON`); empty: its own."""
 
@@ -443,7 +443,7 @@ def run_benchmark(
                 raise KeyboardInterrupt
             evaluated = time.perf_counter()
             for j, judged_result in zip(judged, r.also, strict=True):
-                finish(CellRun(m, j, k, judged_result, trained - start, 0.0, judged_on=c))
+                finish(CellRun(m, j, k, judged_result, 0.0, 0.0, judged_on=c))  # its network is the main cell's
             finish(CellRun(m, c, k, r, trained - start, evaluated - trained))
     except KeyboardInterrupt:
         result.interrupted = True
