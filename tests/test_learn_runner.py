@@ -92,6 +92,11 @@ def test_a_goal_that_cannot_be_judged_on_the_rollout_is_refused() -> None:
     job = RolloutJob("rotate", 0, {"target_angle_deg": 45.0}, SimConfig(), also=({"target_angle_deg": 90.0},))
     with pytest.raises(ConfigError, match="cannot be judged on the rollouts of rotate"):
         SerialRunner().run(_policy_rotate(), [job])
+    from dime_cli.rl.env import JointTargets
+
+    fixed = RolloutJob("rotate", 0, {}, SimConfig(), space=JointTargets(steps=3), also=({"target_angle_deg": 45.0},))
+    with pytest.raises(ConfigError, match="judged on Fingertips episodes only"):
+        SerialRunner().run(_policy_rotate(), [fixed])
 
 
 def _policy_rotate() -> RandomPolicy:

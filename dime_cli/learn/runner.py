@@ -86,7 +86,8 @@ class RolloutJob:
     also: tuple[dict[str, Any], ...] = ()
     """Other goals judged on this same rollout: task options of goals the main one implies (``Task.implied_by``:
     Rotate 90 on a Rotate 180 rollout); each gets the outcome its own rollout would have had, in
-    ``RolloutResult.also``."""
+    ``RolloutResult.also``. For episodes that end at success, a drop or the time limit (``Fingertips``), not for a
+    fixed number of steps."""
 
 
 @dataclass
@@ -187,6 +188,9 @@ def _trial(seed: int, succeeded: bool, status: TaskStatus) -> TrialResult:
 def run_episode(sim: TaskSim, policy: Policy, job: RolloutJob) -> RolloutResult:
     """One seeded episode of ``policy`` in ``sim``, until the job's action space ends it (and the outcome of
     each of the job's ``also`` goals on it)."""
+    if job.also and not isinstance(job.space, Fingertips):
+        raise ConfigError("RolloutJob.also: other goals are judged on Fingertips episodes only (a fixed-length one "
+                          "may end before a goal's own episode would)")  # fmt: skip
     obs = sim.reset(job.seed)
     judges = [_Judge(sim, options, job.seed) for options in job.also]
     for judge in judges:
