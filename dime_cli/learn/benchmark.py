@@ -45,8 +45,9 @@ JUDGED_ON: dict[str, str] = {"rotate90": "rotate180"}
 """Column -> the column whose episodes also judge it when a table has both. A Rotate 90 trial is the start of the
 Rotate 180 trial from the same seed (no policy sees the goal, and a cube turned 180 degrees has turned 90:
 ``Task.implied_by``), so one rollout gives both cells the outcomes their own evaluations would (tested): it saves
-the Rotate 90 evaluations, a third of the table's time. Such a cell's ``train_s`` and ``eval_s`` are 0 (its
-network and its episodes are the main cell's) and ``judged_on`` names the column."""
+the Rotate 90 evaluations (38% of the simulated episode time of the cells measured both ways, docs/learning.md).
+Such a cell's ``train_s`` and ``eval_s`` are 0 (its network and its episodes are the main cell's) and
+``judged_on`` names the column."""
 
 BASELINE_ROWS: dict[str, str] = {
     "hold": "hold (first fingertips)",
