@@ -9,7 +9,7 @@ import pytest
 
 from dime_cli.errors import DimeError
 from dime_cli.rl.demos import bundled_demos, load_joint_demos
-from dime_cli.rl.env import JointTargetEnv, RLEnvConfig
+from dime_cli.rl.env import OBS_DIM, JointTargetEnv, RLEnvConfig
 
 
 def _replay(env: JointTargetEnv, actions: np.ndarray, seed: int) -> bool:
@@ -33,7 +33,7 @@ def test_the_horizon_lets_the_slowest_demonstrated_spin_succeed() -> None:
 def test_replaying_the_converted_actions_flips_the_block() -> None:
     env = JointTargetEnv(RLEnvConfig(task="flip"))
     demos = load_joint_demos(bundled_demos("flip"), env, limit=2)
-    assert demos.n_episodes == 2 and demos.obs.shape[1] == 35 and demos.actions.shape[1] == 16
+    assert demos.n_episodes == 2 and demos.obs.shape[1] == OBS_DIM and demos.actions.shape[1] == 16
     assert np.all(np.abs(demos.actions) <= 1)
     acts = demos.actions[demos.episode == 0]
     obs, _ = env.reset(seed=demos.seeds[0])

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
 from dime_cli.errors import ConfigError
-from dime_cli.rl.env import ACTION_DIM, OBS_DIM, JointTargetEnv, RLEnvConfig, episode_seed
+from dime_cli.rl.env import ACTION_DIM, OBS_DIM, JointTargetEnv, RLEnvConfig, episode_seed, turn
 
 
 @pytest.fixture(scope="module")
@@ -56,3 +57,30 @@ def test_bad_rates_are_refused() -> None:
         RLEnvConfig(action_hz=7.0)
     with pytest.raises(ConfigError, match="horizon_s"):
         RLEnvConfig(horizon_s=0.0)
+
+
+def test_the_turn_is_the_rotation_from_the_start_continuous_past_a_half_turn() -> None:
+    q0 = np.random.default_rng(1).normal(size=4)
+    q0 /= np.linalg.norm(q0)
+    rows = []
+    for deg in (0.0, 120.0, 180.0, 270.0):
+        r = np.array([np.cos(np.radians(deg) / 2), 0.0, 0.0, np.sin(np.radians(deg) / 2)])  # about world z
+        q = np.zeros(4)
+        mujoco.mju_mulQuat(q, r, q0)
+        np.testing.assert_allclose(turn(q, q0), r, atol=1e-12)
+        rows.append(q)
+    got = turn(np.stack(rows), np.broadcast_to(q0, (4, 4)))
+    np.testing.assert_allclose(got[:, 3], np.sin(np.radians([0, 120, 180, 270]) / 2), atol=1e-12)  # no wrap at 180
+
+
+def test_spin_observes_the_knob_turn_since_the_reset_whatever_its_start() -> None:
+    env = JointTargetEnv(RLEnvConfig(task="spin", horizon_s=0.2))
+    for seed in (4, 5):
+        obs, _ = env.reset(seed=seed)
+        np.testing.assert_allclose(obs[35:], [1, 0, 0, 0], atol=1e-6)  # no turn yet, whatever the knob's angle
+        sim = env.sim
+        sim.data.qpos[sim.task.hinge_qpos] += np.radians(100.0)  # turn the knob 100 degrees by hand
+        mujoco.mj_forward(sim.model, sim.data)
+        w = float(env.observe()[35])
+        assert np.degrees(2 * np.arccos(min(1.0, abs(w)))) == pytest.approx(100.0, abs=0.1)
+    env.close()

@@ -10,11 +10,12 @@ import pytest
 from dime_cli.errors import DimeError
 from dime_cli.learn.policy import save_npz
 from dime_cli.rl.arrays import numpy_mean
+from dime_cli.rl.env import OBS_DIM
 from dime_cli.rl.evaluate import baseline_arrays, evaluate_rl, is_rl_policy
 
 
 def test_baselines() -> None:
-    obs = np.random.default_rng(0).normal(size=(3, 35))
+    obs = np.random.default_rng(0).normal(size=(3, OBS_DIM))
     for name in ("hold", "random"):
         np.testing.assert_array_equal(numpy_mean(baseline_arrays(name), obs), 0.0)
     assert np.exp(baseline_arrays("hold")["log_std"]).max() < 1e-12 and baseline_arrays("random")["log_std"].max() == 0

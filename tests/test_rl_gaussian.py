@@ -9,8 +9,9 @@ import pytest
 
 from dime_cli.errors import ConfigError
 from dime_cli.learn.nets import torch
-from dime_cli.learn.policy import save_npz
-from dime_cli.rl.arrays import numpy_mean
+from dime_cli.learn.policy import Observation, save_npz
+from dime_cli.rl.arrays import GaussianPolicy, numpy_mean
+from dime_cli.rl.env import OBS_DIM, observation_vector
 from dime_cli.rl.gaussian import GaussianMLP, load_policy_arrays, save_policy
 
 
@@ -31,7 +32,7 @@ def test_numpy_forward_log_prob_and_kl() -> None:
 
 
 def test_policy_files_round_trip_and_other_kinds_are_refused(tmp_path: Path) -> None:
-    pol = GaussianMLP(35, 16, (4,), seed=0)
+    pol = GaussianMLP(OBS_DIM, 16, (4,), seed=0)
     save_policy(tmp_path / "p.npz", pol.arrays(), {"task": "flip", "action_hz": 10.0}, "dapg")
     config, arrays = load_policy_arrays(tmp_path / "p.npz")
     assert config["method"] == "dapg" and config["env"]["task"] == "flip"
@@ -39,3 +40,30 @@ def test_policy_files_round_trip_and_other_kinds_are_refused(tmp_path: Path) -> 
     save_npz(tmp_path / "inn.npz", "inn", "flip", {}, {"x": np.zeros(1)})
     with pytest.raises(ConfigError, match="is a 'inn' policy, expected 'rl'"):
         load_policy_arrays(tmp_path / "inn.npz")
+
+    old = GaussianMLP(35, 16, (4,), seed=0).arrays()  # a file from before the turn was observed
+    save_npz(tmp_path / "old.npz", "rl", "flip", {"method": "dapg", "env": {"task": "flip"}}, old)
+    with pytest.raises(ConfigError, match="for a 35-d observation; this dime observes 39"):
+        GaussianPolicy.load(tmp_path / "old.npz")
+
+
+def test_the_policy_measures_the_turn_from_the_first_observation_after_a_reset() -> None:
+    arrays = GaussianMLP(OBS_DIM, 16, (6,), seed=2).arrays()
+    pol = GaussianPolicy("spin", arrays)
+    rng = np.random.default_rng(3)
+
+    def observation() -> Observation:
+        q = rng.normal(size=4)
+        return Observation(
+            rng.normal(size=15), "spin", joints=rng.normal(size=16), object_quaternion=q / np.linalg.norm(q)
+        )
+
+    first, later = observation(), observation()
+    pol.reset()
+    pol.act(first)
+    expected = observation_vector(later.state, later.joints, later.object_quaternion, first.object_quaternion)
+    np.testing.assert_allclose(pol.act(later), numpy_mean(arrays, expected))
+    pol.reset()  # a new episode starts at ``later``: no turn
+    fresh = observation_vector(later.state, later.joints, later.object_quaternion)
+    np.testing.assert_allclose(fresh[35:], [1, 0, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(pol.act(later), numpy_mean(arrays, fresh))

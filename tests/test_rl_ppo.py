@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from dime_cli.rl.arrays import numpy_mean
-from dime_cli.rl.env import RLEnvConfig
+from dime_cli.rl.env import OBS_DIM, RLEnvConfig
 from dime_cli.rl.ppo import PPOConfig, _vec_env, bc_init, sb3_arrays
 from dime_cli.rl.run import RunConfig, train_run
 
@@ -22,7 +22,7 @@ def test_the_exported_actor_is_sb3s_mean_and_bc_fits_it() -> None:
     vec = _vec_env(TINY, 1, 0, 1)
     try:
         model = PPO("MlpPolicy", vec, n_steps=3, batch_size=3, seed=0, device="cpu")
-        obs = np.random.default_rng(0).normal(size=(5, 35)).astype(np.float32)
+        obs = np.random.default_rng(0).normal(size=(5, OBS_DIM)).astype(np.float32)
         target = np.clip(np.random.default_rng(1).normal(size=(5, 16)), -0.5, 0.5)
         loss0 = float(((numpy_mean(sb3_arrays(model), obs) - target) ** 2).mean())
         loss = bc_init(model, obs, target, PPOConfig(bc_epochs=200, bc_batch_size=5), 0)

@@ -1,8 +1,9 @@
 """The Gaussian MLP policy in numpy, from its arrays: what the rollout runner's workers run (no torch there).
 
-:class:`GaussianPolicy` is a :class:`~dime_cli.learn.policy.StochasticPolicy` over the learners' 35-d observation
-and 16 joint targets: :meth:`GaussianPolicy.act` is the mean action (evaluation), :meth:`GaussianPolicy.sample` a
-draw from N(mean, exp(log_std)^2) with the job's generator and its log-probability (RL sampling).
+:class:`GaussianPolicy` is a :class:`~dime_cli.learn.policy.StochasticPolicy` over the learners' observation
+(``OBS_DIM``) and 16 joint targets: :meth:`GaussianPolicy.act` is the mean action (evaluation),
+:meth:`GaussianPolicy.sample` a draw from N(mean, exp(log_std)^2) with the job's generator and its log-probability (RL
+sampling).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 
 from dime_cli.errors import ConfigError
 from dime_cli.learn.policy import Observation, StochasticPolicy, read_npz, save_npz
-from dime_cli.rl.env import observed
+from dime_cli.rl.env import OBS_DIM, observed
 
 KIND = "rl"
 """Policy-file kind of every RL policy."""
@@ -43,14 +44,24 @@ class GaussianPolicy(StochasticPolicy):
         self.config = dict(config or {})
         """The policy file's config: ``method`` and the ``env`` (RLEnvConfig fields) it acts in."""
         self._std = np.exp(self.arrays["log_std"])
+        width = self.arrays["w0"].shape[1] if "w0" in self.arrays else OBS_DIM
+        if width != OBS_DIM:
+            raise ConfigError(
+                f"an RL policy for a {width}-d observation; this dime observes {OBS_DIM} (the object's turn since the "
+                "start was added): train it again"
+            )
+        self._start: np.ndarray | None = None
 
     def reset(self) -> None:
-        """Nothing to forget: the policy is memoryless."""
+        """Forget the episode's start (the next observation is the first of an episode)."""
+        self._start = None
 
     def act(self, observation: Observation) -> np.ndarray:
-        """The mean action (16,) of an observation."""
+        """The mean action (16,) of an observation (the first since :meth:`reset` starts the object's turn)."""
         self.check(observation)
-        return numpy_mean(self.arrays, observed(observation))
+        if self._start is None and observation.object_quaternion is not None:
+            self._start = np.asarray(observation.object_quaternion, dtype=np.float64)
+        return numpy_mean(self.arrays, observed(observation, self._start))
 
     def sample(self, observation: Observation, rng: np.random.Generator) -> tuple[np.ndarray, float]:
         """A draw mean + std * z (z from ``rng``) and its log-probability."""

@@ -1,4 +1,4 @@
-"""Recorded episodes as demonstrations in the learners' space: 35-d observations and normalized joint targets.
+"""Recorded episodes as demonstrations in the learners' space: observations and normalized joint targets.
 
 The episodes hold the measured joint angles, fingertips and object pose at 5 Hz (``/hand/joint_states``,
 ``/hand/fingertips``, ``/object/pose``). Each stream is interpolated linearly onto the environment's action grid
@@ -20,7 +20,7 @@ import numpy as np
 from dime_cli.episodes import schema as S
 from dime_cli.episodes.reader import Episode, episode_files, open_episode
 from dime_cli.errors import DimeError
-from dime_cli.rl.env import POSITION_SCALE, JointTargetEnv
+from dime_cli.rl.env import JointTargetEnv, observation_vector
 
 
 @dataclass
@@ -28,7 +28,7 @@ class JointDemos:
     """Demonstrations on the environment's grid, episodes concatenated."""
 
     obs: np.ndarray
-    """(N, 35) observations."""
+    """(N, OBS_DIM) observations (the object's turn from each episode's first row)."""
     actions: np.ndarray
     """(N, 16) normalized joint targets."""
     episode: np.ndarray
@@ -56,7 +56,7 @@ def _pose_rows(episode: Episode) -> tuple[np.ndarray, np.ndarray]:
 
 
 def episode_demo(episode: Episode, env: JointTargetEnv, lead: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """(obs (n, 35), actions (n, 16)) of one episode on the environment's action grid."""
+    """(obs (n, OBS_DIM), actions (n, 16)) of one episode on the environment's action grid."""
     tq, q, _, _ = episode.joint_states()
     tt, tips = episode.fingertips()
     tp, pose = _pose_rows(episode)
@@ -71,7 +71,7 @@ def episode_demo(episode: Episode, env: JointTargetEnv, lead: int = 1) -> tuple[
     tips_g = _interp(grid, tt, tips.reshape(len(tt), 12))
     pose_g = _interp(grid, tp, pose)
     quat = pose_g[:, 3:] / np.linalg.norm(pose_g[:, 3:], axis=1, keepdims=True)
-    obs = np.concatenate([tips_g * POSITION_SCALE, pose_g[:, :3] * POSITION_SCALE, qg, quat], axis=1)
+    obs = observation_vector(np.concatenate([tips_g, pose_g[:, :3]], axis=1), qg, quat)
     goals = _ik_goals(episode, env, q[0])
     tg, g = goals
     ahead = np.minimum(grid + lead * dt, tg[-1])

@@ -1,14 +1,15 @@
 """The learners' environment: one dime task, 16 joint targets at ``action_hz``, a fixed horizon.
 
 The action is the hand's 16 joint targets relative to the task's held posture, normalized per joint and piecewise
-linear: a = 0 is the posture, a = 1 the upper soft limit, a = -1 the lower one. A zero action holds the start
-posture (the hold baseline) and [-1, 1] reaches every joint angle. The 300 Hz PD + gravity-compensation
-controller of teleoperation tracks the goal; no fingertip IK runs (docs/rl.md measures why). The observation (35,)
-is the paper's 15-d state (fingertips, object position; x10, so decimetres) plus the 16 measured joint angles (rad)
-and the object's quaternion. Episodes have a fixed length (``horizon_s``): success or a drop does not end them, so
-every rollout of a fixed number of steps ends on an episode boundary (what makes ``--resume`` exact). An episode
-succeeds if the task's success rule held at any control period; the reward at each step is the task's dense reward
-at its end (named terms in ``info['terms']``).
+linear: a = 0 is the posture, a = 1 the upper soft limit, a = -1 the lower one. A zero action holds the start posture
+(the hold baseline) and [-1, 1] reaches every joint angle. The 300 Hz PD + gravity-compensation controller of
+teleoperation tracks the goal; no fingertip IK runs (docs/rl.md measures why). The observation (39,) is the paper's
+15-d state (fingertips, object position; x10, so decimetres) plus the 16 measured joint angles (rad), the object's
+quaternion and its turn since the episode's first observation (the quaternion q q0^-1: Spin's and Rotate's goals are a
+turn relative to a random start, which the current pose alone does not tell). Episodes have a fixed length
+(``horizon_s``): success or a drop does not end them, so every rollout of a fixed number of steps ends on an episode
+boundary (what makes ``--resume`` exact). An episode succeeds if the task's success rule held at any control period;
+the reward at each step is the task's dense reward at its end (named terms in ``info['terms']``).
 """
 
 from __future__ import annotations
@@ -28,8 +29,9 @@ from dime_cli.tasks import TaskStatus
 
 gym = require("gymnasium")
 
-OBS_DIM = 35
-"""Fingertips (12) and object position (3), both x10; joint angles (16, rad); object quaternion (4, w x y z)."""
+OBS_DIM = 39
+"""Fingertips (12) and object position (3), both x10; joint angles (16, rad); object quaternion (4, w x y z); the
+object's turn since the episode's first observation (4: the quaternion q q0^-1, world frame; see :func:`turn`)."""
 ACTION_DIM = 16
 """One normalized joint target per hand joint (command order)."""
 POSITION_SCALE = 10.0
@@ -88,18 +90,47 @@ class RLEnvConfig:
         )
 
 
-def observation_vector(state: np.ndarray, joints: np.ndarray, quaternion: np.ndarray) -> np.ndarray:
+def turn(quaternion: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """The rotation q q0^-1 (w x y z, world frame) that takes the object from its orientation ``start`` (q0) to
+    ``quaternion`` (q), for one (4,) quaternion or (T, 4) rows.
+
+    Spin succeeds at a turn of 120 degrees since the reset and Rotate at 90 or 180, both from a random start (the
+    knob +-60 degrees, the cube's yaw), so the pose alone does not say how far the object has turned; ROBEL's
+    valve tasks observe their goal-relative angle for the same reason. Nothing is wrapped or sign-normalized: the
+    simulator's quaternions are continuous in time, so the turn is too (a half turn about z is (0, 0, 0, 1), a
+    whole one -1), and measured orientations would give it by the same product."""
+    q, q0 = np.asarray(quaternion, dtype=np.float64), np.asarray(start, dtype=np.float64)
+    w1, x1, y1, z1 = np.moveaxis(q, -1, 0)
+    w2, x2, y2, z2 = q0[..., 0], -q0[..., 1], -q0[..., 2], -q0[..., 3]
+    return np.stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ],
+        axis=-1,
+    )
+
+
+def observation_vector(
+    state: np.ndarray, joints: np.ndarray, quaternion: np.ndarray, start: np.ndarray | None = None
+) -> np.ndarray:
     """The learners' observation (see OBS_DIM), float32, of one step's 15-d state, joint angles and object
-    quaternion, or of (T, ...) rows of them."""
-    parts = [np.asarray(state, dtype=np.float64) * POSITION_SCALE, joints, quaternion]
+    quaternion, or of (T, ...) rows of them; ``start`` is the object's quaternion at the episode's first
+    observation (None: that of the first row, or of this one)."""
+    q = np.asarray(quaternion, dtype=np.float64)
+    q0 = (q[0] if q.ndim > 1 else q) if start is None else np.asarray(start, dtype=np.float64)
+    parts = [np.asarray(state, dtype=np.float64) * POSITION_SCALE, joints, q, turn(q, np.broadcast_to(q0, q.shape))]
     return np.concatenate(parts, axis=-1).astype(np.float32)
 
 
-def observed(obs: Observation) -> np.ndarray:
-    """The learners' observation of what :class:`TaskSim` shows a policy."""
+def observed(obs: Observation, start: np.ndarray | None = None) -> np.ndarray:
+    """The learners' observation of what :class:`TaskSim` shows a policy (``start``: the object's quaternion at the
+    episode's first observation; None: this is the first)."""
     if obs.joints is None or obs.object_quaternion is None:
         raise DimeError("an RL policy observes the joint angles and the object quaternion; this observation has none")
-    return observation_vector(obs.state, obs.joints, obs.object_quaternion)
+    return observation_vector(obs.state, obs.joints, obs.object_quaternion, start)
 
 
 def goal_from_action(sim: TaskSim, action: np.ndarray) -> np.ndarray:
@@ -163,6 +194,8 @@ class JointTargetEnv(gym.Env):  # type: ignore[name-defined]
         self._succeeded = False
         self._terms: dict[str, float] = {}
         self._return = 0.0
+        self._start: np.ndarray | None = None
+        """The object's quaternion at the episode's first observation (the start of its turn)."""
 
     # ---- the action map ----
     def goal_from_action(self, action: np.ndarray) -> np.ndarray:
@@ -178,8 +211,8 @@ class JointTargetEnv(gym.Env):  # type: ignore[name-defined]
 
     # ---- gymnasium ----
     def observe(self) -> np.ndarray:
-        """The 35-d observation now (one tracker report)."""
-        return observed(self.sim.observe())
+        """The observation now (one tracker report)."""
+        return observed(self.sim.observe(), self._start)
 
     def seed_training(self, base: int, episode_index: int = 0) -> None:
         """Seed the training-episode sequence (resets without a seed draw episode_seed(base, k), k = 0, 1, ...)."""
@@ -192,7 +225,9 @@ class JointTargetEnv(gym.Env):  # type: ignore[name-defined]
         if seed is None or self.sequence_only:
             seed = episode_seed(self.base_seed, self.episode_index)
             self.episode_index += 1
-        obs = observed(self.sim.reset(int(seed)))
+        first = self.sim.reset(int(seed))
+        self._start = np.asarray(first.object_quaternion, dtype=np.float64)
+        obs = observed(first)
         self._t, self._succeeded, self._return = 0, False, 0.0
         self._terms = {}
         return obs, {"seed": int(seed)}
