@@ -63,6 +63,25 @@ def test_each_rl_method_trains_and_plots(method: str, tmp_path: Path, capsys: py
     assert fig.stat().st_size > 1000 and f"{method} on flip: 2 seeds, 3 env steps" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("method", ["dapg", "bcrl"])
+def test_no_turn_trains_the_35_d_observation_and_evaluates_in_it(
+    method: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    algo = {
+        "dapg": ["--option", "episodes_per_iter=1", "--option", "bc_epochs=1"],
+        "bcrl": ["--option", "n_envs=1", "--option", "episodes_per_env=1", "--option", "batch_size=3"],
+    }[method]
+    widths = {}
+    for flag in ("--turn", "--no-turn"):
+        run = tmp_path / flag
+        assert main(["train", method, *TINY, "--demos", "1", *algo, flag, "--steps", "3", "--out", str(run)]) == 0
+        widths[flag] = np.load(run / "seed_0" / "policy.npz")["w0"].shape[1]
+        capsys.readouterr()
+        assert main(["eval", "--policy", str(run / "seed_0" / "policy.npz"), "--trials", "1"]) == 0
+        assert f"rl:{method} on flip: 0/1 succeeded" in capsys.readouterr().out
+    assert widths == {"--turn": 39, "--no-turn": 35}
+
+
 def test_rl_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["train", "dapg", "--steps", "3", "--out", str(tmp_path / "r")]) == 2
     assert "--task" in capsys.readouterr().err

@@ -43,7 +43,7 @@ def test_policy_files_round_trip_and_other_kinds_are_refused(tmp_path: Path) -> 
 
     old = GaussianMLP(35, 16, (4,), seed=0).arrays()  # a file from before the turn was observed
     save_npz(tmp_path / "old.npz", "rl", "flip", {"method": "dapg", "env": {"task": "flip"}}, old)
-    with pytest.raises(ConfigError, match="for a 35-d observation; this dime observes 39"):
+    with pytest.raises(ConfigError, match="for a 35-d observation; its environment observes 39"):
         GaussianPolicy.load(tmp_path / "old.npz")
 
 

@@ -97,7 +97,12 @@ def train(
     ray_address: str | None = RAY_ADDRESS,
     action_hz: float = typer.Option(10.0, "--action-hz", help="RL: rate of the joint-target actions (Hz)."),
     horizon: float | None = typer.Option(
-        None, "--horizon", help="RL: episode length (s); default flip 2.5, spin 6, rotate 15."
+        None, "--horizon", help="RL: episode length (s); default flip 2.5, spin 10, rotate 30."
+    ),
+    turn: bool = typer.Option(
+        True,
+        "--turn/--no-turn",
+        help="RL: observe the object's turn since the episode's start (--no-turn: without it, for ablations).",
     ),
     eval_every: int = typer.Option(1, "--eval-every", min=1, help="RL: evaluate every N iterations."),
     eval_episodes: int = typer.Option(10, "--eval-episodes", min=1, help="RL: held-out evaluation episodes."),
@@ -123,6 +128,7 @@ def train(
             ray_address,
             action_hz,
             horizon,
+            turn,
             eval_every,
             eval_episodes,
             _options(option),

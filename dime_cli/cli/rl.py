@@ -30,6 +30,7 @@ def train_rl(
     ray_address: str | None,
     action_hz: float,
     horizon: float | None,
+    turn: bool,
     eval_every: int,
     eval_episodes: int,
     options: dict[str, object],
@@ -46,7 +47,7 @@ def train_rl(
         raise DimeError("--data: ppo learns from scratch and reads no demonstrations (bcrl and dapg do)")
     config = RunConfig(
         method=method,
-        env=RLEnvConfig(task=base, task_options=dict(task_options), action_hz=action_hz, horizon_s=horizon),
+        env=RLEnvConfig(task=base, task_options=dict(task_options), action_hz=action_hz, horizon_s=horizon, turn=turn),
         steps=steps,
         seeds=parse_seeds(seeds),
         data=None if data is None else str(data),

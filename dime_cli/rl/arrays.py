@@ -44,11 +44,13 @@ class GaussianPolicy(StochasticPolicy):
         self.config = dict(config or {})
         """The policy file's config: ``method`` and the ``env`` (RLEnvConfig fields) it acts in."""
         self._std = np.exp(self.arrays["log_std"])
-        width = self.arrays["w0"].shape[1] if "w0" in self.arrays else OBS_DIM
-        if width != OBS_DIM:
+        self.turn = bool(self.config.get("env", {}).get("turn", True))
+        """Whether the policy observes the object's turn (its environment's ``turn``)."""
+        width, expected = self.arrays["w0"].shape[1], OBS_DIM if self.turn else OBS_DIM - 4
+        if width != expected:
             raise ConfigError(
-                f"an RL policy for a {width}-d observation; this dime observes {OBS_DIM} (the object's turn since the "
-                "start was added): train it again"
+                f"an RL policy for a {width}-d observation; its environment observes {expected} (since session 10 "
+                "the object's turn since the start is observed): train it again"
             )
         self._start: np.ndarray | None = None
 
@@ -61,7 +63,7 @@ class GaussianPolicy(StochasticPolicy):
         self.check(observation)
         if self._start is None and observation.object_quaternion is not None:
             self._start = np.asarray(observation.object_quaternion, dtype=np.float64)
-        return numpy_mean(self.arrays, observed(observation, self._start))
+        return numpy_mean(self.arrays, observed(observation, self._start, self.turn))
 
     def sample(self, observation: Observation, rng: np.random.Generator) -> tuple[np.ndarray, float]:
         """A draw mean + std * z (z from ``rng``) and its log-probability."""

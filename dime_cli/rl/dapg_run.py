@@ -12,7 +12,7 @@ from dime_cli.learn.nets import torch
 from dime_cli.learn.runner import make_runner
 from dime_cli.rl.dapg import DAPGConfig, ValueBaseline, behaviour_clone, dapg_update
 from dime_cli.rl.demos import bundled_demos, load_joint_demos
-from dime_cli.rl.env import ACTION_DIM, OBS_DIM, episode_seed
+from dime_cli.rl.env import ACTION_DIM, episode_seed
 from dime_cli.rl.gaussian import GaussianMLP, save_policy
 from dime_cli.rl.run import (
     TRAINERS,
@@ -49,8 +49,8 @@ def train_dapg_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pr
     horizon = env_cfg.steps
     runner = make_runner(config.workers, config.ray_address)
     try:
-        policy = GaussianMLP(OBS_DIM, ACTION_DIM, algo.hidden, 0.0, seed=seed)
-        baseline = ValueBaseline(OBS_DIM, algo, seed=seed)
+        policy = GaussianMLP(env_cfg.obs_dim, ACTION_DIM, algo.hidden, 0.0, seed=seed)
+        baseline = ValueBaseline(env_cfg.obs_dim, algo, seed=seed)
         demos = None
         if config.method == "dapg":
             from dime_cli.rl.env import JointTargetEnv

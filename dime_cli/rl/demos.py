@@ -71,7 +71,7 @@ def episode_demo(episode: Episode, env: JointTargetEnv, lead: int = 1) -> tuple[
     tips_g = _interp(grid, tt, tips.reshape(len(tt), 12))
     pose_g = _interp(grid, tp, pose)
     quat = pose_g[:, 3:] / np.linalg.norm(pose_g[:, 3:], axis=1, keepdims=True)
-    obs = observation_vector(np.concatenate([tips_g, pose_g[:, :3]], axis=1), qg, quat)
+    obs = observation_vector(np.concatenate([tips_g, pose_g[:, :3]], axis=1), qg, quat, None, env.config.turn)
     goals = _ik_goals(episode, env, q[0])
     tg, g = goals
     ahead = np.minimum(grid + lead * dt, tg[-1])

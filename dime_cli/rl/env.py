@@ -55,6 +55,9 @@ class RLEnvConfig:
     """Rate at which the policy acts (Hz); 300 / action_hz control periods run per step."""
     horizon_s: float | None = None
     """Episode length (s, simulated, after the settle); None: the task's entry in HORIZONS."""
+    turn: bool = True
+    """Observe the object's turn since the episode's first observation (see :func:`turn`); False: the 35-d
+    observation without it (the one before session 10, for ablations)."""
 
     def __post_init__(self) -> None:
         if not 1.0 <= self.action_hz <= 100.0 or 300.0 % self.action_hz > 1e-9:
@@ -66,6 +69,11 @@ class RLEnvConfig:
     def horizon(self) -> float:
         """Episode length (s)."""
         return self.horizon_s if self.horizon_s is not None else HORIZONS.get(self.task, 10.0)
+
+    @property
+    def obs_dim(self) -> int:
+        """Length of the observation: OBS_DIM, or 4 fewer without the turn."""
+        return OBS_DIM if self.turn else OBS_DIM - 4
 
     @property
     def steps(self) -> int:
@@ -114,23 +122,29 @@ def turn(quaternion: np.ndarray, start: np.ndarray) -> np.ndarray:
 
 
 def observation_vector(
-    state: np.ndarray, joints: np.ndarray, quaternion: np.ndarray, start: np.ndarray | None = None
+    state: np.ndarray,
+    joints: np.ndarray,
+    quaternion: np.ndarray,
+    start: np.ndarray | None = None,
+    with_turn: bool = True,
 ) -> np.ndarray:
     """The learners' observation (see OBS_DIM), float32, of one step's 15-d state, joint angles and object
     quaternion, or of (T, ...) rows of them; ``start`` is the object's quaternion at the episode's first
-    observation (None: that of the first row, or of this one)."""
+    observation (None: that of the first row, or of this one); ``with_turn`` False leaves the turn out."""
     q = np.asarray(quaternion, dtype=np.float64)
-    q0 = (q[0] if q.ndim > 1 else q) if start is None else np.asarray(start, dtype=np.float64)
-    parts = [np.asarray(state, dtype=np.float64) * POSITION_SCALE, joints, q, turn(q, np.broadcast_to(q0, q.shape))]
+    parts = [np.asarray(state, dtype=np.float64) * POSITION_SCALE, joints, q]
+    if with_turn:
+        q0 = (q[0] if q.ndim > 1 else q) if start is None else np.asarray(start, dtype=np.float64)
+        parts.append(turn(q, np.broadcast_to(q0, q.shape)))
     return np.concatenate(parts, axis=-1).astype(np.float32)
 
 
-def observed(obs: Observation, start: np.ndarray | None = None) -> np.ndarray:
+def observed(obs: Observation, start: np.ndarray | None = None, with_turn: bool = True) -> np.ndarray:
     """The learners' observation of what :class:`TaskSim` shows a policy (``start``: the object's quaternion at the
     episode's first observation; None: this is the first)."""
     if obs.joints is None or obs.object_quaternion is None:
         raise DimeError("an RL policy observes the joint angles and the object quaternion; this observation has none")
-    return observation_vector(obs.state, obs.joints, obs.object_quaternion, start)
+    return observation_vector(obs.state, obs.joints, obs.object_quaternion, start, with_turn)
 
 
 def goal_from_action(sim: TaskSim, action: np.ndarray) -> np.ndarray:
@@ -183,7 +197,7 @@ class JointTargetEnv(gym.Env):  # type: ignore[name-defined]
         self.posture = self.sim.posture
         self.lower, self.upper = self.sim.controller.lower, self.sim.controller.upper
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(c.obs_dim,), dtype=np.float32)
         self.base_seed = 0
         self.episode_index = 0
         """Training episodes reset so far; the next reset without a seed uses episode_seed(base_seed, this)."""
@@ -212,7 +226,7 @@ class JointTargetEnv(gym.Env):  # type: ignore[name-defined]
     # ---- gymnasium ----
     def observe(self) -> np.ndarray:
         """The observation now (one tracker report)."""
-        return observed(self.sim.observe(), self._start)
+        return observed(self.sim.observe(), self._start, self.config.turn)
 
     def seed_training(self, base: int, episode_index: int = 0) -> None:
         """Seed the training-episode sequence (resets without a seed draw episode_seed(base, k), k = 0, 1, ...)."""
@@ -227,7 +241,7 @@ class JointTargetEnv(gym.Env):  # type: ignore[name-defined]
             self.episode_index += 1
         first = self.sim.reset(int(seed))
         self._start = np.asarray(first.object_quaternion, dtype=np.float64)
-        obs = observed(first)
+        obs = observed(first, None, self.config.turn)
         self._t, self._succeeded, self._return = 0, False, 0.0
         self._terms = {}
         return obs, {"seed": int(seed)}

@@ -22,12 +22,12 @@ def is_rl_policy(path: Path) -> bool:
     return Path(path).suffix == ".npz" and read_npz(Path(path))[0]["kind"] == KIND
 
 
-def baseline_arrays(name: str) -> dict[str, np.ndarray]:
+def baseline_arrays(name: str, obs_dim: int = OBS_DIM) -> dict[str, np.ndarray]:
     """A trivial policy as Gaussian arrays: ``hold`` (the zero action: the start posture) or ``random`` (zero mean,
     standard deviation 1 on the [-1, 1] joint box: random postures)."""
     if name not in ("hold", "random"):
         raise DimeError(f"unknown baseline '{name}' (baselines: hold, random)")
-    w = np.zeros((ACTION_DIM, OBS_DIM))
+    w = np.zeros((ACTION_DIM, obs_dim))
     return {
         "w0": w,
         "b0": np.zeros(ACTION_DIM),
@@ -52,7 +52,7 @@ def evaluate_rl(
     if str(policy) in ("hold", "random"):
         if task is None:
             raise DimeError(f"--task: the {policy} baseline needs a task")
-        env_cfg, arrays, kind = RLEnvConfig(task=task), baseline_arrays(str(policy)), str(policy)
+        env_cfg, arrays, kind = RLEnvConfig(task=task), None, str(policy)
         sampled = kind == "random"
     else:
         loaded = GaussianPolicy.load(Path(policy))
@@ -62,6 +62,8 @@ def evaluate_rl(
             raise DimeError(f"{policy}: this policy was trained for task '{env_cfg.task}', not '{task}'")
     for k, v in (env_overrides or {}).items():
         setattr(env_cfg, k, v)
+    if arrays is None:  # a baseline, as wide as its environment's observation
+        arrays = baseline_arrays(kind, env_cfg.obs_dim)
     jobs = [env_cfg.job(seed + i, seed + i if sampled else None) for i in range(trials)]
     result = EvalResult(env_cfg.task, dict(env_cfg.task_options), kind)
     finished = 0
@@ -72,6 +74,6 @@ def evaluate_rl(
         if progress is not None:
             progress(finished - 1, r.trial)
 
-    pol = GaussianPolicy(env_cfg.task, arrays)
+    pol = GaussianPolicy(env_cfg.task, arrays, {"env": {"turn": env_cfg.turn}})
     result.trials.extend(r.trial for r in (runner or SerialRunner()).run(pol, jobs, tick))
     return result

@@ -26,12 +26,12 @@ log_probs (T,) (sampled episodes) or None, rewards (T,), success (bool: at any c
 ended dropped, never having succeeded), terms (per-term sums, ``total`` among them), seed (int)."""
 
 
-def episode(result: RolloutResult) -> Episode:
-    """The algorithms' view of one runner result (a job of ``RLEnvConfig.job``)."""
+def episode(result: RolloutResult, env: RLEnvConfig) -> Episode:
+    """The algorithms' view of one runner result (a job of ``env.job``)."""
     t = result.trajectory
     assert t is not None, "RL jobs ask for trajectories"
     return {
-        "obs": observation_vector(t.states, t.joints, t.quaternions).astype(np.float64),
+        "obs": observation_vector(t.states, t.joints, t.quaternions, None, env.turn).astype(np.float64),
         "actions": t.actions,
         "log_probs": t.log_probs,
         "rewards": t.rewards,
@@ -46,7 +46,8 @@ def sample(
     runner: Runner, env: RLEnvConfig, arrays: dict[str, np.ndarray], jobs: Sequence[RolloutJob]
 ) -> list[Episode]:
     """The episodes of ``jobs`` of the Gaussian policy ``arrays`` in ``env``, in job order."""
-    return [episode(r) for r in runner.run(GaussianPolicy(env.task, arrays), jobs)]
+    policy = GaussianPolicy(env.task, arrays, {"env": {"turn": env.turn}})
+    return [episode(r, env) for r in runner.run(policy, jobs)]
 
 
 def evaluation_jobs(env: RLEnvConfig, n: int, seed: int = 0) -> list[RolloutJob]:
