@@ -82,6 +82,6 @@ class GaussianPolicy(StochasticPolicy):
         """Read an RL policy file; any other file is a one-line error."""
         meta, arrays = read_npz(path, KIND)
         config = meta.get("config", {})
-        if "env" not in config or "log_std" not in arrays:
-            raise ConfigError(f"{path}: an 'rl' policy file without its environment or log_std")
+        if "env" not in config or "log_std" not in arrays or "w0" not in arrays:
+            raise ConfigError(f"{path}: an 'rl' policy file without its environment, w0 or log_std")
         return cls(str(meta["task"]), arrays, config)
