@@ -74,7 +74,8 @@ def test_the_turn_is_the_rotation_from_the_start_continuous_past_a_half_turn() -
 
 
 def test_spin_observes_the_knob_turn_since_the_reset_whatever_its_start() -> None:
-    env = JointTargetEnv(RLEnvConfig(task="spin", horizon_s=0.2))
+    env = JointTargetEnv(RLEnvConfig(task="spin", horizon_s=0.2, turn=True))
+    assert env.observation_space.shape == (OBS_DIM + 4,)
     for seed in (4, 5):
         obs, _ = env.reset(seed=seed)
         np.testing.assert_allclose(obs[35:], [1, 0, 0, 0], atol=1e-6)  # no turn yet, whatever the knob's angle

@@ -11,7 +11,7 @@ from dime_cli.errors import ConfigError
 from dime_cli.learn.nets import torch
 from dime_cli.learn.policy import Observation, save_npz
 from dime_cli.rl.arrays import GaussianPolicy, numpy_mean
-from dime_cli.rl.env import OBS_DIM, observation_vector
+from dime_cli.rl.env import OBS_DIM, TURN_DIM, observation_vector
 from dime_cli.rl.gaussian import GaussianMLP, load_policy_arrays, save_policy
 
 
@@ -41,15 +41,17 @@ def test_policy_files_round_trip_and_other_kinds_are_refused(tmp_path: Path) -> 
     with pytest.raises(ConfigError, match="is a 'inn' policy, expected 'rl'"):
         load_policy_arrays(tmp_path / "inn.npz")
 
-    old = GaussianMLP(35, 16, (4,), seed=0).arrays()  # a file from before the turn was observed
-    save_npz(tmp_path / "old.npz", "rl", "flip", {"method": "dapg", "env": {"task": "flip"}}, old)
-    with pytest.raises(ConfigError, match="for a 35-d observation; its environment observes 39"):
+    narrow = GaussianMLP(OBS_DIM, 16, (4,), seed=0).arrays()  # a file whose width is not its environment's
+    save_npz(tmp_path / "old.npz", "rl", "flip", {"method": "dapg", "env": {"task": "flip", "turn": True}}, narrow)
+    with pytest.raises(
+        ConfigError, match="for a 35-d observation; its environment .with the object's turn. observes 39"
+    ):
         GaussianPolicy.load(tmp_path / "old.npz")
 
 
 def test_the_policy_measures_the_turn_from_the_first_observation_after_a_reset() -> None:
-    arrays = GaussianMLP(OBS_DIM, 16, (6,), seed=2).arrays()
-    pol = GaussianPolicy("spin", arrays)
+    arrays = GaussianMLP(OBS_DIM + TURN_DIM, 16, (6,), seed=2).arrays()
+    pol = GaussianPolicy("spin", arrays, {"env": {"turn": True}})
     rng = np.random.default_rng(3)
 
     def observation() -> Observation:
@@ -61,9 +63,9 @@ def test_the_policy_measures_the_turn_from_the_first_observation_after_a_reset()
     first, later = observation(), observation()
     pol.reset()
     pol.act(first)
-    expected = observation_vector(later.state, later.joints, later.object_quaternion, first.object_quaternion)
+    expected = observation_vector(later.state, later.joints, later.object_quaternion, first.object_quaternion, True)
     np.testing.assert_allclose(pol.act(later), numpy_mean(arrays, expected))
     pol.reset()  # a new episode starts at ``later``: no turn
-    fresh = observation_vector(later.state, later.joints, later.object_quaternion)
+    fresh = observation_vector(later.state, later.joints, later.object_quaternion, None, True)
     np.testing.assert_allclose(fresh[35:], [1, 0, 0, 0], atol=1e-6)
     np.testing.assert_allclose(pol.act(later), numpy_mean(arrays, fresh))

@@ -100,9 +100,9 @@ def train(
         None, "--horizon", help="RL: episode length (s); default flip 2.5, spin 10, rotate 30."
     ),
     turn: bool = typer.Option(
-        True,
+        False,
         "--turn/--no-turn",
-        help="RL: observe the object's turn since the episode's start (--no-turn: without it, for ablations).",
+        help="RL: also observe the object's turn since the episode's start (39-d; docs/rl.md measures it).",
     ),
     eval_every: int = typer.Option(1, "--eval-every", min=1, help="RL: evaluate every N iterations."),
     eval_episodes: int = typer.Option(10, "--eval-episodes", min=1, help="RL: held-out evaluation episodes."),

@@ -16,7 +16,7 @@ import numpy as np
 
 from dime_cli.errors import ConfigError
 from dime_cli.learn.policy import Observation, StochasticPolicy, read_npz, save_npz
-from dime_cli.rl.env import OBS_DIM, observed
+from dime_cli.rl.env import OBS_DIM, TURN_DIM, observed
 
 KIND = "rl"
 """Policy-file kind of every RL policy."""
@@ -44,13 +44,14 @@ class GaussianPolicy(StochasticPolicy):
         self.config = dict(config or {})
         """The policy file's config: ``method`` and the ``env`` (RLEnvConfig fields) it acts in."""
         self._std = np.exp(self.arrays["log_std"])
-        self.turn = bool(self.config.get("env", {}).get("turn", True))
+        self.turn = bool(self.config.get("env", {}).get("turn", False))
         """Whether the policy observes the object's turn (its environment's ``turn``)."""
-        width, expected = self.arrays["w0"].shape[1], OBS_DIM if self.turn else OBS_DIM - 4
+        width, expected = self.arrays["w0"].shape[1], OBS_DIM + TURN_DIM if self.turn else OBS_DIM
         if width != expected:
+            way = "with" if self.turn else "without"
             raise ConfigError(
-                f"an RL policy for a {width}-d observation; its environment observes {expected} (since session 10 "
-                "the object's turn since the start is observed): train it again"
+                f"an RL policy for a {width}-d observation; its environment ({way} the object's turn) observes "
+                f"{expected}"
             )
         self._start: np.ndarray | None = None
 

@@ -3,10 +3,10 @@
 The action is the hand's 16 joint targets relative to the task's held posture, normalized per joint and piecewise
 linear: a = 0 is the posture, a = 1 the upper soft limit, a = -1 the lower one. A zero action holds the start posture
 (the hold baseline) and [-1, 1] reaches every joint angle. The 300 Hz PD + gravity-compensation controller of
-teleoperation tracks the goal; no fingertip IK runs (docs/rl.md measures why). The observation (39,) is the paper's
-15-d state (fingertips, object position; x10, so decimetres) plus the 16 measured joint angles (rad), the object's
-quaternion and its turn since the episode's first observation (the quaternion q q0^-1: Spin's and Rotate's goals are a
-turn relative to a random start, which the current pose alone does not tell). Episodes have a fixed length
+teleoperation tracks the goal; no fingertip IK runs (docs/rl.md measures why). The observation (35,) is the paper's
+15-d state (fingertips, object position; x10, so decimetres) plus the 16 measured joint angles (rad) and the object's
+quaternion; with ``turn`` also the object's turn since the episode's first observation (39,: the quaternion q q0^-1,
+see :func:`turn`). Episodes have a fixed length
 (``horizon_s``): success or a drop does not end them, so every rollout of a fixed number of steps ends on an episode
 boundary (what makes ``--resume`` exact). An episode succeeds if the task's success rule held at any control period;
 the reward at each step is the task's dense reward at its end (named terms in ``info['terms']``).
@@ -29,9 +29,11 @@ from dime_cli.tasks import TaskStatus
 
 gym = require("gymnasium")
 
-OBS_DIM = 39
-"""Fingertips (12) and object position (3), both x10; joint angles (16, rad); object quaternion (4, w x y z); the
-object's turn since the episode's first observation (4: the quaternion q q0^-1, world frame; see :func:`turn`)."""
+OBS_DIM = 35
+"""Fingertips (12) and object position (3), both x10; joint angles (16, rad); object quaternion (4, w x y z)."""
+TURN_DIM = 4
+"""With ``RLEnvConfig.turn``: the object's turn since the episode's first observation (the quaternion q q0^-1, world
+frame; see :func:`turn`), after the OBS_DIM entries."""
 ACTION_DIM = 16
 """One normalized joint target per hand joint (command order)."""
 POSITION_SCALE = 10.0
@@ -55,9 +57,9 @@ class RLEnvConfig:
     """Rate at which the policy acts (Hz); 300 / action_hz control periods run per step."""
     horizon_s: float | None = None
     """Episode length (s, simulated, after the settle); None: the task's entry in HORIZONS."""
-    turn: bool = True
-    """Observe the object's turn since the episode's first observation (see :func:`turn`); False: the 35-d
-    observation without it (the one before session 10, for ablations)."""
+    turn: bool = False
+    """Also observe the object's turn since the episode's first observation (see :func:`turn`; docs/rl.md measures
+    it: it did not help the BC start or DAPG at 60,000 steps, so it is off by default)."""
 
     def __post_init__(self) -> None:
         if not 1.0 <= self.action_hz <= 100.0 or 300.0 % self.action_hz > 1e-9:
@@ -72,8 +74,8 @@ class RLEnvConfig:
 
     @property
     def obs_dim(self) -> int:
-        """Length of the observation: OBS_DIM, or 4 fewer without the turn."""
-        return OBS_DIM if self.turn else OBS_DIM - 4
+        """Length of the observation: OBS_DIM, and TURN_DIM more with the turn."""
+        return OBS_DIM + TURN_DIM if self.turn else OBS_DIM
 
     @property
     def steps(self) -> int:
@@ -126,11 +128,11 @@ def observation_vector(
     joints: np.ndarray,
     quaternion: np.ndarray,
     start: np.ndarray | None = None,
-    with_turn: bool = True,
+    with_turn: bool = False,
 ) -> np.ndarray:
     """The learners' observation (see OBS_DIM), float32, of one step's 15-d state, joint angles and object
     quaternion, or of (T, ...) rows of them; ``start`` is the object's quaternion at the episode's first
-    observation (None: that of the first row, or of this one); ``with_turn`` False leaves the turn out."""
+    observation (None: that of the first row, or of this one), used ``with_turn`` only."""
     q = np.asarray(quaternion, dtype=np.float64)
     parts = [np.asarray(state, dtype=np.float64) * POSITION_SCALE, joints, q]
     if with_turn:
@@ -139,7 +141,7 @@ def observation_vector(
     return np.concatenate(parts, axis=-1).astype(np.float32)
 
 
-def observed(obs: Observation, start: np.ndarray | None = None, with_turn: bool = True) -> np.ndarray:
+def observed(obs: Observation, start: np.ndarray | None = None, with_turn: bool = False) -> np.ndarray:
     """The learners' observation of what :class:`TaskSim` shows a policy (``start``: the object's quaternion at the
     episode's first observation; None: this is the first)."""
     if obs.joints is None or obs.object_quaternion is None:
