@@ -14,9 +14,9 @@ from dime_cli.rl.curves import plot_curves, read_curve
 from dime_cli.rl.run import CSV_FIELDS
 
 
-def _run(folder: Path, method: str, task: str, series: list[list[float]]) -> Path:
+def _run(folder: Path, method: str, task: str, series: list[list[float]], turn: bool = False) -> Path:
     folder.mkdir()
-    (folder / "config.json").write_text(json.dumps({"method": method, "env": {"task": task}}))
+    (folder / "config.json").write_text(json.dumps({"method": method, "env": {"task": task, "turn": turn}}))
     for s, values in enumerate(series):
         (folder / f"seed_{s}").mkdir()
         with open(folder / f"seed_{s}" / "progress.csv", "w", newline="") as fh:
@@ -37,8 +37,10 @@ def test_mean_and_standard_error_over_seeds(tmp_path: Path) -> None:
     np.testing.assert_allclose(c.sem, [0.2 / np.sqrt(3), 0.1 / np.sqrt(3)])
     assert c.seeds == 3 and c.wall_s == pytest.approx(np.mean([20.0, 10.0, 20.0]))
     other = _run(tmp_path / "p", "ppo", "spin", [[0.0, 0.0]])
+    turned = _run(tmp_path / "t", "dapg", "spin", [[0.0, 0.1], [0.1, 0.1]], turn=True)
     out = tmp_path / "fig.png"
-    curves = plot_curves([run, other], out, {"flip": {"hold": 0.0, "random": 0.1}})
-    assert [x.task for x in curves] == ["flip", "spin"] and out.stat().st_size > 5000
+    curves = plot_curves([run, other, turned], out, {"flip": {"hold": 0.0, "random": 0.1}})
+    assert [x.task for x in curves] == ["flip", "spin", "spin"] and out.stat().st_size > 5000
+    assert [x.label for x in curves] == ["DAPG (3 seeds)", "PPO (1 seed)", "DAPG +turn (2 seeds)"]
     with pytest.raises(DimeError, match="not a run folder"):
         read_curve(tmp_path)

@@ -112,7 +112,8 @@ def curves(
     for c in plot_curves(runs, out, lines, metric=metric):
         last = f"{100 * c.mean[-1]:.0f}% +- {100 * c.sem[-1]:.0f}" if len(c.mean) else "-"
         console.print(
-            f"{c.method} on {c.task}: {plural(c.seeds, 'seed')}, {int(c.steps[-1])} env steps, success {last}, "
+            f"{c.method}{' +turn' if c.turn else ''} on {c.task}: {plural(c.seeds, 'seed')}, {int(c.steps[-1])} env "
+            f"steps, success {last}, "
             f"{c.wall_s:.0f} s per seed"
         )
     console.print(f"wrote {out}")

@@ -31,6 +31,14 @@ class Curve:
     """Number of seeds."""
     wall_s: float
     """Mean wall-clock seconds per seed."""
+    turn: bool = False
+    """The run observed the object's turn (``--turn``): labelled ``+turn``, drawn dashed."""
+
+    @property
+    def label(self) -> str:
+        """The legend entry: method, ``+turn``, seeds."""
+        turn = " +turn" if self.turn else ""
+        return f"{self.method.upper()}{turn} ({self.seeds} seed{'s' if self.seeds > 1 else ''})"
 
 
 METRICS = {"eval": "eval_success", "train": "train_success"}
@@ -60,7 +68,14 @@ def read_curve(run: Path, metric: str = "eval") -> Curve:
     ys = np.array([[s[k] for k in common] for s in series])
     sem = ys.std(axis=0, ddof=1) / np.sqrt(len(ys)) if len(ys) > 1 else np.zeros(len(common))
     return Curve(
-        cfg["method"], cfg["env"]["task"], np.array(common), ys.mean(axis=0), sem, len(ys), float(np.mean(walls))
+        cfg["method"],
+        cfg["env"]["task"],
+        np.array(common),
+        ys.mean(axis=0),
+        sem,
+        len(ys),
+        float(np.mean(walls)),
+        bool(cfg["env"].get("turn", False)),
     )
 
 
@@ -86,8 +101,7 @@ def plot_curves(
     for ax, task in zip(axes[0], tasks, strict=True):
         for c in (c for c in curves if c.task == task):
             col = colours.get(c.method)
-            label = f"{c.method.upper()} ({c.seeds} seed{'s' if c.seeds > 1 else ''})"
-            ax.plot(c.steps, 100 * c.mean, color=col, label=label)
+            ax.plot(c.steps, 100 * c.mean, color=col, ls="--" if c.turn else "-", label=c.label)
             ax.fill_between(c.steps, 100 * (c.mean - c.sem), 100 * (c.mean + c.sem), color=col, alpha=0.2)
         for i, (name, value) in enumerate(sorted((baselines or {}).get(task, {}).items())):
             ax.axhline(100 * value, color="grey", ls=["--", ":"][i % 2], lw=1, label=f"{name} baseline")
