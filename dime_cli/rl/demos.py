@@ -28,7 +28,7 @@ class JointDemos:
     """Demonstrations on the environment's grid, episodes concatenated."""
 
     obs: np.ndarray
-    """(N, OBS_DIM) observations (the object's turn from each episode's first row)."""
+    """(N, the environment's ``obs_dim``) observations (with the turn: from each episode's first row)."""
     actions: np.ndarray
     """(N, 16) normalized joint targets."""
     episode: np.ndarray
@@ -56,7 +56,7 @@ def _pose_rows(episode: Episode) -> tuple[np.ndarray, np.ndarray]:
 
 
 def episode_demo(episode: Episode, env: JointTargetEnv, lead: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """(obs (n, OBS_DIM), actions (n, 16)) of one episode on the environment's action grid."""
+    """(obs (n, obs_dim), actions (n, 16)) of one episode on the environment's action grid."""
     tq, q, _, _ = episode.joint_states()
     tt, tips = episode.fingertips()
     tp, pose = _pose_rows(episode)

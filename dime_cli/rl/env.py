@@ -6,10 +6,10 @@ linear: a = 0 is the posture, a = 1 the upper soft limit, a = -1 the lower one. 
 teleoperation tracks the goal; no fingertip IK runs (docs/rl.md measures why). The observation (35,) is the paper's
 15-d state (fingertips, object position; x10, so decimetres) plus the 16 measured joint angles (rad) and the object's
 quaternion; with ``turn`` also the object's turn since the episode's first observation (39,: the quaternion q q0^-1,
-see :func:`turn`). Episodes have a fixed length
-(``horizon_s``): success or a drop does not end them, so every rollout of a fixed number of steps ends on an episode
-boundary (what makes ``--resume`` exact). An episode succeeds if the task's success rule held at any control period;
-the reward at each step is the task's dense reward at its end (named terms in ``info['terms']``).
+see :func:`turn`). Episodes have a fixed length (``horizon_s``): success or a drop does not end them, so every rollout
+of a fixed number of steps ends on an episode boundary (what makes ``--resume`` exact). An episode succeeds if the
+task's success rule held at any control period; the reward at each step is the task's dense reward at its end (named
+terms in ``info['terms']``).
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ class RLEnvConfig:
     """Episode length (s, simulated, after the settle); None: the task's entry in HORIZONS."""
     turn: bool = False
     """Also observe the object's turn since the episode's first observation (see :func:`turn`; docs/rl.md measures
-    it: it did not help the BC start or DAPG at 60,000 steps, so it is off by default)."""
+    it: it did not help the BC start or DAPG at 60,000 steps, BCRL on Spin did better with it; off by default)."""
 
     def __post_init__(self) -> None:
         if not 1.0 <= self.action_hz <= 100.0 or 300.0 % self.action_hz > 1e-9:

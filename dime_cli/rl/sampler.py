@@ -21,9 +21,9 @@ from dime_cli.rl.arrays import GaussianPolicy
 from dime_cli.rl.env import RLEnvConfig, observation_vector
 
 Episode = dict[str, Any]
-"""obs (T, OBS_DIM: the object's turn from its first row), actions (T, 16) (as sampled, before the env clips them),
-log_probs (T,) (sampled episodes) or None, rewards (T,), success (bool: at any control period), dropped (bool: it
-ended dropped, never having succeeded), terms (per-term sums, ``total`` among them), seed (int)."""
+"""obs (T, the environment's obs_dim; the turn from its first row), actions (T, 16) (as sampled, before the env clips
+them), log_probs (T,) (sampled episodes) or None, rewards (T,), success (bool: at any control period), dropped (bool:
+it ended dropped, never having succeeded), terms (per-term sums, ``total`` among them), seed (int)."""
 
 
 def episode(result: RolloutResult, env: RLEnvConfig) -> Episode:
