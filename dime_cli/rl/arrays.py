@@ -1,7 +1,7 @@
 """The Gaussian MLP policy in numpy, from its arrays: what the rollout runner's workers run (no torch there).
 
 :class:`GaussianPolicy` is a :class:`~dime_cli.learn.policy.StochasticPolicy` over the learners' observation
-(``OBS_DIM``) and 16 joint targets: :meth:`GaussianPolicy.act` is the mean action (evaluation),
+(``observation_width``) and 16 joint targets: :meth:`GaussianPolicy.act` is the mean action (evaluation),
 :meth:`GaussianPolicy.sample` a draw from N(mean, exp(log_std)^2) with the job's generator and its log-probability (RL
 sampling).
 """
@@ -9,6 +9,7 @@ sampling).
 from __future__ import annotations
 
 import math
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +17,7 @@ import numpy as np
 
 from dime_cli.errors import ConfigError
 from dime_cli.learn.policy import Observation, StochasticPolicy, read_npz, save_npz
-from dime_cli.rl.env import OBS_DIM, TURN_DIM, observed
+from dime_cli.rl.env import RLEnvConfig, observation_width, observed
 
 KIND = "rl"
 """Policy-file kind of every RL policy."""
@@ -46,7 +47,7 @@ class GaussianPolicy(StochasticPolicy):
         self._std = np.exp(self.arrays["log_std"])
         self.turn = bool(self.config.get("env", {}).get("turn", False))
         """Whether the policy observes the object's turn (its environment's ``turn``)."""
-        width, expected = self.arrays["w0"].shape[1], OBS_DIM + TURN_DIM if self.turn else OBS_DIM
+        width, expected = self.arrays["w0"].shape[1], observation_width(self.turn)
         if width != expected:
             way = "with" if self.turn else "without"
             raise ConfigError(
@@ -54,6 +55,11 @@ class GaussianPolicy(StochasticPolicy):
                 f"{expected}"
             )
         self._start: np.ndarray | None = None
+
+    @classmethod
+    def in_env(cls, env: RLEnvConfig, arrays: dict[str, np.ndarray]) -> GaussianPolicy:
+        """The policy of ``arrays`` acting in ``env`` (its observation, with or without the turn)."""
+        return cls(env.task, arrays, {"env": asdict(env)})
 
     def reset(self) -> None:
         """Forget the episode's start (the next observation is the first of an episode)."""

@@ -74,8 +74,8 @@ class RLEnvConfig:
 
     @property
     def obs_dim(self) -> int:
-        """Length of the observation: OBS_DIM, and TURN_DIM more with the turn."""
-        return OBS_DIM + TURN_DIM if self.turn else OBS_DIM
+        """Length of the observation (:func:`observation_width`)."""
+        return observation_width(self.turn)
 
     @property
     def steps(self) -> int:
@@ -98,6 +98,11 @@ class RLEnvConfig:
             JointTargets(self.steps),
             None if noise_seed is None else int(noise_seed),
         )
+
+
+def observation_width(with_turn: bool) -> int:
+    """Length of the learners' observation: OBS_DIM, and TURN_DIM more with the turn."""
+    return OBS_DIM + TURN_DIM if with_turn else OBS_DIM
 
 
 def turn(quaternion: np.ndarray, start: np.ndarray) -> np.ndarray:

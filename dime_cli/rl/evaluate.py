@@ -74,6 +74,6 @@ def evaluate_rl(
         if progress is not None:
             progress(finished - 1, r.trial)
 
-    pol = GaussianPolicy(env_cfg.task, arrays, {"env": {"turn": env_cfg.turn}})
+    pol = GaussianPolicy.in_env(env_cfg, arrays)
     result.trials.extend(r.trial for r in (runner or SerialRunner()).run(pol, jobs, tick))
     return result

@@ -46,8 +46,7 @@ def sample(
     runner: Runner, env: RLEnvConfig, arrays: dict[str, np.ndarray], jobs: Sequence[RolloutJob]
 ) -> list[Episode]:
     """The episodes of ``jobs`` of the Gaussian policy ``arrays`` in ``env``, in job order."""
-    policy = GaussianPolicy(env.task, arrays, {"env": {"turn": env.turn}})
-    return [episode(r, env) for r in runner.run(policy, jobs)]
+    return [episode(r, env) for r in runner.run(GaussianPolicy.in_env(env, arrays), jobs)]
 
 
 def evaluation_jobs(env: RLEnvConfig, n: int, seed: int = 0) -> list[RolloutJob]:
