@@ -4,6 +4,7 @@ rollout runner (DAPG's bit-for-bit resume is tested through the CLI in test_rl_c
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +41,21 @@ def test_a_run_folder_is_not_overwritten_and_resume_needs_the_same_run(tmp_path:
         train_run(other, tmp_path / "r", resume=True)
     with pytest.raises(DimeError, match="no run to resume"):
         train_run(_config("npg", 6), tmp_path / "none", resume=True)
+
+
+def test_a_run_started_before_an_environment_field_existed_resumes_with_its_default(tmp_path: Path) -> None:
+
+    train_run(_config("npg", 6), tmp_path / "r")
+    path = tmp_path / "r" / "config.json"
+    stored = json.loads(path.read_text())
+    del stored["env"]["turn"]  # as written before RLEnvConfig.turn existed
+    path.write_text(json.dumps(stored))
+    train_run(_config("npg", 12), tmp_path / "r", resume=True)
+    assert [r["env_steps"] for r in _rows(tmp_path / "r" / "seed_1")] == ["0", "6", "12"]
+    stored["env"]["horizon_s"] = 0.4  # a field that differs still refuses the resume
+    path.write_text(json.dumps(stored))
+    with pytest.raises(DimeError, match="different env"):
+        train_run(_config("npg", 18), tmp_path / "r", resume=True)
 
 
 def test_parse_seeds() -> None:

@@ -180,6 +180,9 @@ def prepare_run(out: Path, config: RunConfig, resume: bool) -> None:
         if not cfg_path.is_file():
             raise DimeError(f"{out}: no run to resume (no config.json)")
         old = json.loads(cfg_path.read_text())
+        if isinstance(old.get("env"), dict):
+            # an environment field added since the run started takes its default, which is what the run used
+            old["env"] = {**asdict(RLEnvConfig()), **old["env"]}
         free = ("steps", "seeds", "workers", "ray_address")
         changed = [k for k in new if k not in free and old.get(k) != new[k]]
         if changed:
