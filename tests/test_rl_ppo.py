@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import csv
+import tempfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from dime_cli.rl.arrays import numpy_mean
 from dime_cli.rl.env import OBS_DIM, RLEnvConfig
@@ -34,7 +36,11 @@ def test_the_exported_actor_is_sb3s_mean_and_bc_fits_it() -> None:
         vec.close()
 
 
-def test_resume_continues_a_bcrl_run_bit_for_bit(tmp_path: Path) -> None:
+def test_resume_continues_a_bcrl_run_bit_for_bit(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))  # where SB3's default logger makes its folders
+
     def config(steps: int) -> RunConfig:
         return RunConfig("bcrl", TINY, steps=steps, seeds=[0], eval_episodes=1, algo=ALGO)
 
@@ -49,3 +55,4 @@ def test_resume_continues_a_bcrl_run_bit_for_bit(tmp_path: Path) -> None:
     assert rows("whole") == rows("split") and len(rows("whole")) == 4
     a, b = (np.load(tmp_path / r / "seed_0" / "policy.npz") for r in ("whole", "split"))
     assert all(np.array_equal(a[k], b[k]) for k in a.files)
+    assert not list(temp.glob("SB3-*"))  # no SB3-<date> log folder left behind

@@ -160,6 +160,7 @@ class _Episodes:
 def train_ppo_seed(config: RunConfig, seed: int, folder: Path, resume: bool, progress: Progress | None) -> Path:
     """Train one seed of PPO or BCRL; returns its policy file."""
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
 
     from dime_cli.rl.gaussian import save_policy
 
@@ -214,6 +215,8 @@ def train_ppo_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pro
             for i, index in enumerate(state["episode_index"]):
                 vec.env_method("seed_training", seed * 100 + i, int(index), indices=[i])
             iteration, env_steps, episodes, wall = (state[k] for k in ("iteration", "env_steps", "episodes", "wall"))
+        # SB3 would otherwise make an empty log folder in the system's temp dir at every learn() call
+        model.set_logger(Logger(folder=None, output_formats=[]))
         log, terms = open_log(folder, runner, config, sb3_arrays(model), iteration if state is not None else None)
         sink = _Episodes()
         callback = sink.callback()
