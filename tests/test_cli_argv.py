@@ -1,11 +1,12 @@
-"""Shared option parsing: WIDTHxHEIGHT sizes and options whose value may be left out (--foxglove [PORT])."""
+"""Shared option parsing: KEY=VALUE options, WIDTHxHEIGHT sizes and options whose value may be left out
+(--foxglove [PORT])."""
 
 from __future__ import annotations
 
 import pytest
 
 from dime_cli.cli import main
-from dime_cli.cli.argv import fill_optional_values, parse_size
+from dime_cli.cli.argv import fill_optional_values, parse_options, parse_size
 from dime_cli.errors import DimeError
 
 
@@ -19,6 +20,15 @@ def test_optional_values_are_filled_in_only_where_missing() -> None:
     ]
     assert fill_optional_values(["teleop", "--foxglove", "9000"]) == ["teleop", "--foxglove", "9000"]
     assert fill_optional_values(["teleop", "--", "--foxglove"]) == ["teleop", "--", "--foxglove"]
+
+
+def test_options_read_json_then_python_literals_then_strings() -> None:
+    got = parse_options(["a=3", "b=2.5", "c=true", "d=True", "e=[1, 2]", "f=(1, 2)", "g=lwr", "h=null", " i = 4 "])
+    assert got == {"a": 3, "b": 2.5, "c": True, "d": True, "e": [1, 2], "f": (1, 2), "g": "lwr", "h": None, "i": 4}
+    assert parse_options(["weights=1,1,1,2,1"]) == {"weights": (1, 1, 1, 2, 1)}
+    for bad in ("k", "=3"):
+        with pytest.raises(DimeError, match=rf"--option: expected KEY=VALUE \(e.g. k=3\), got '{bad}'"):
+            parse_options([bad], "k=3")
 
 
 def test_sizes() -> None:

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from dime_cli.cli import main
-from dime_cli.cli.sim import parse_options
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -94,7 +93,7 @@ def test_headless_run_without_video(capsys) -> None:
         (["--task", "rotate", "--info", "--option", "angle=3"], "error: task 'rotate' has no option 'angle'"),
         (
             ["--task", "rotate", "--info", "--option", "target_angle_deg"],
-            "error: --option 'target_angle_deg' must look",
+            "error: --option: expected KEY=VALUE (e.g. target_angle_deg=180), got 'target_angle_deg'",
         ),
         (["--task", "rotate", "--headless", "--duration", "-1"], "error: --duration: must be > 0, got -1"),
         (
@@ -120,14 +119,6 @@ def test_no_display_asks_for_headless(monkeypatch, capsys) -> None:
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     assert main(["sim", "--task", "rotate"]) == 2
     assert "no display for the viewer: use --headless" in capsys.readouterr().err
-
-
-def test_options_parse_as_literals() -> None:
-    assert parse_options(["target_angle_deg=180", "palm_centre=[0, 0, 0.01]", "direction=-1"]) == {
-        "target_angle_deg": 180,
-        "palm_centre": (0, 0, 0.01),
-        "direction": -1,
-    }
 
 
 def test_module_entry_point_runs_without_mujoco_gl(tmp_path: Path) -> None:

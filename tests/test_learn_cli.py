@@ -30,6 +30,17 @@ def test_eval_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert data["policy"] == "scripted" and data["trials"] == 1 and len(data["wilson95"]) == 2
 
 
+def test_eval_takes_task_options(capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["eval", "--policy", "hold", "--task", "spin", "--trials", "2", "--workers", "1", "--json"]
+    assert main([*args, "--option", "time_limit=0.5"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["task_options"] == {"time_limit": 0.5}
+    assert [e["outcome"] for e in data["episodes"]] == ["timeout"] * 2
+    assert all(0 < e["time"] <= 0.5 + 1e-9 for e in data["episodes"])  # the default limit is 10 s
+    assert main([*args, "--option", "angle=3"]) == 2
+    assert "task 'spin' has no option 'angle'" in capsys.readouterr().err
+
+
 def test_ctrl_c_in_eval_says_how_many_trials_it_kept(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -35,6 +35,8 @@ def test_dapg_resume_is_bit_for_bit_and_the_policy_evaluates(
     assert "rl:dapg on flip: 0/1 succeeded" in capsys.readouterr().out
     assert main(["eval", "--policy", str(whole / "seed_0" / "policy.npz"), "--task", "spin", "--trials", "1"]) == 2
     assert "trained for task 'flip', not 'spin'" in capsys.readouterr().err
+    assert main(["eval", "--policy", str(whole / "seed_0" / "policy.npz"), "--option", "time_limit=1"]) == 2
+    assert "is an RL policy, which runs in the environment it was trained in" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("method", ["ppo", "bcrl", "npg"])

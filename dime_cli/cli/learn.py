@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -13,6 +12,7 @@ from rich.table import Table
 from dime_cli import interrupts
 from dime_cli.cli import app
 from dime_cli.cli import options as o
+from dime_cli.cli.argv import parse_options
 from dime_cli.console import plural, print_json, progress
 from dime_cli.console import stdout as console
 from dime_cli.errors import DimeError
@@ -31,19 +31,6 @@ def _progress() -> Progress:
         TimeElapsedColumn(),
         transient=False,
     )
-
-
-def _options(pairs: list[str]) -> dict[str, object]:
-    out: dict[str, object] = {}
-    for pair in pairs:
-        key, sep, value = pair.partition("=")
-        if not sep or not key:
-            raise DimeError(f"--option: expected KEY=VALUE, got '{pair}'")
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-    return out
 
 
 def _split(text: str) -> list[str]:
@@ -131,7 +118,7 @@ def train(
             turn,
             eval_every,
             eval_episodes,
-            _options(option),
+            parse_options(option, "k=3"),
         )
         return
     from dime_cli.learn.dataset import load_demonstrations
@@ -145,7 +132,7 @@ def train(
     demo = load_demonstrations(o.demonstrations(data, task or "rotate"), base, images=method in ("vinn", "vbc"))
     if demos is not None:
         demo = demo.first(demos)
-    opts = _options(option)
+    opts = parse_options(option, "k=3")
     if method in ("bc", "vbc"):
         opts["preset"] = preset
     if epochs is not None:
@@ -212,6 +199,12 @@ def eval_(
         "--stream-hz",
         help="Between two actions, stream targets linearly at this rate, as teleoperation does (0: hold each action).",
     ),
+    option: list[str] = typer.Option(
+        [],
+        "--option",
+        help="Task option KEY=VALUE, repeatable (e.g. --option time_limit=60); see dime sim --task T --info. "
+        "Not for RL policies, which run in the environment they were trained in.",
+    ),
     privileged: bool = PRIVILEGED,
     workers: int | None = WORKERS,
     ray_address: str | None = RAY_ADDRESS,
@@ -229,11 +222,15 @@ def eval_(
     from dime_cli.rl.evaluate import is_rl_policy
     from dime_cli.tasks import resolve_task
 
+    task_options = parse_options(option, "time_limit=60")
     if policy.endswith(".npz") and is_rl_policy(Path(policy)):
+        if task_options:
+            raise DimeError(f"--option: {policy} is an RL policy, which runs in the environment it was trained in")
         with make_runner(workers if trials > 1 else 1, ray_address) as runner:
             _eval_rl(policy, task, trials, seed, as_json, runner)
         return
     base, options = resolve_task(task or "rotate")
+    options |= task_options
     pol, hz = make_policy(policy, base, episode, data, action_hz)
     task = base
     size = parse_size(view_size)
@@ -358,7 +355,7 @@ def table_(
     from dime_cli.learn.runner import make_runner
 
     overrides: dict[str, dict[str, object]] = {}
-    for key, value in _options(option).items():
+    for key, value in parse_options(option, "bc.epochs=20").items():
         m, sep, k = key.partition(".")
         if not sep:
             raise DimeError(f"--option: expected METHOD.KEY=VALUE, got '{key}'")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ast
 import math
 from pathlib import Path
 from typing import Any
@@ -14,26 +13,11 @@ from rich.table import Table
 # Imported before anything that imports mujoco: it picks EGL for offscreen rendering where no display exists.
 from dime_cli.cli import app
 from dime_cli.cli import options as o
+from dime_cli.cli.argv import parse_options
 from dime_cli.console import plural
 from dime_cli.console import stdout as console
-from dime_cli.errors import ConfigError
 from dime_cli.hand.description import load_hand
 from dime_cli.rates import CONTROL_HZ
-
-
-def parse_options(pairs: list[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` strings -> task options; values are Python literals (numbers, tuples), else strings."""
-    options: dict[str, Any] = {}
-    for pair in pairs:
-        key, sep, text = pair.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"--option '{pair}' must look like KEY=VALUE (e.g. target_angle_deg=180)")
-        try:
-            value = ast.literal_eval(text.strip())
-        except (ValueError, SyntaxError):
-            value = text.strip()
-        options[key.strip()] = tuple(value) if isinstance(value, list) else value
-    return options
 
 
 @app.command()
