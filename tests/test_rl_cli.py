@@ -62,7 +62,9 @@ def test_each_rl_method_trains_and_plots(method: str, tmp_path: Path, capsys: py
     assert (run / "seed_1" / "policy.npz").is_file() and (run / "seed_1" / "checkpoint.pt").is_file()
     fig = tmp_path / "fig.png"
     assert main(["plot", "curves", str(run), "--out", str(fig)]) == 0
-    assert fig.stat().st_size > 1000 and f"{method} on flip: 2 seeds, 3 env steps" in capsys.readouterr().out
+    assert fig.stat().st_size > 1000 and "wall clock per seed" in capsys.readouterr().out
+    assert main(["plot", "curves", str(run), "--out", str(fig), "--markdown"]) == 0
+    assert f"\n| {method.upper()} | flip | 35-d | 2 | 3 | " in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("method", ["dapg", "bcrl"])

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dime_cli.errors import DimeError
-from dime_cli.rl.curves import plot_curves, read_curve
+from dime_cli.rl.curves import SUMMARY_HEADER, plot_curves, read_curve, summarize_run
 from dime_cli.rl.run import CSV_FIELDS
 
 
@@ -44,3 +44,28 @@ def test_mean_and_standard_error_over_seeds(tmp_path: Path) -> None:
     assert [x.label for x in curves] == ["DAPG (3 seeds)", "PPO (1 seed)", "DAPG +turn (2 seeds)"]
     with pytest.raises(DimeError, match="not a run folder"):
         read_curve(tmp_path)
+
+
+def test_a_run_summary_is_the_docs_table_row(tmp_path: Path) -> None:
+    run = _run(tmp_path / "d", "dapg", "flip", [[0.2, 0.4, 0.6, 0.8, 1.0], [0.0, 0.0, 0.2, 0.4]], turn=True)
+    for s, train in enumerate([[0.1, 0.2, 0.3, 0.7, 0.8], [0.0, 0.3, 0.3, 0.6]]):
+        path = run / f"seed_{s}" / "progress.csv"
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        for row, t in zip(rows[1:], train[1:], strict=True):  # row 0 (the start) has no training rollouts
+            row["train_success"] = t
+        with open(path, "w", newline="") as fh:
+            w = csv.DictWriter(fh, CSV_FIELDS)
+            w.writeheader()
+            w.writerows(rows)
+    s = summarize_run(run)
+    assert (s.method, s.task, s.turn, s.seeds, s.env_steps) == ("dapg", "flip", True, 2, 300)
+    assert s.start == pytest.approx(0.1) and s.start_sem == pytest.approx(0.1)
+    assert s.last == pytest.approx(0.7) and s.last_sem == pytest.approx(0.3)  # 1.0 and 0.4
+    assert s.last3 == pytest.approx((0.8 + 0.2) / 2)  # (0.6 + 0.8 + 1.0) / 3 and (0.0 + 0.2 + 0.4) / 3
+    # training rows 1.. : seed 0 (0.2, 0.3, 0.7, 0.8), seed 1 (0.3, 0.3, 0.6)
+    assert s.train_first == pytest.approx((0.4 + 0.4) / 2) and s.train_last == pytest.approx((0.6 + 0.4) / 2)
+    assert s.wall_s == pytest.approx(35.0)  # 40 s and 30 s
+    row = s.markdown_row()
+    assert row.startswith("| DAPG | flip | +turn | 2 | 300 | 10% +- 10 | 70% +- 30 | 50% +- 30 |")
+    assert row.count("|") == SUMMARY_HEADER.splitlines()[0].count("|")

@@ -7,9 +7,10 @@ from pathlib import Path
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
+from rich.table import Table
 
 from dime_cli.cli import app
-from dime_cli.console import plural, progress
+from dime_cli.console import progress
 from dime_cli.console import stdout as console
 from dime_cli.errors import DimeError
 
@@ -97,9 +98,12 @@ def curves(
     metric: str = typer.Option(
         "eval", "--metric", help="eval: the mean action on the held-out seeds; train: the training rollouts' success."
     ),
+    markdown: bool = typer.Option(
+        False, "--markdown", help="Print the runs' summary as a Markdown table (docs/rl.md's results tables)."
+    ),
 ) -> None:
     """The paper's Fig. 5: success rate against environment steps, mean +- 1 standard error over seeds."""
-    from dime_cli.rl.curves import plot_curves, read_curve
+    from dime_cli.rl.curves import SUMMARY_HEADER, plot_curves, read_curve, summarize_run
 
     if out.suffix.lower() != ".png":
         raise DimeError(f"--out: expected a .png file, got '{out}'")
@@ -109,11 +113,17 @@ def curves(
 
         for task in sorted({read_curve(r).task for r in runs}):
             lines[task] = {b: evaluate_rl(b, task, trials).success_rate for b in ("hold", "random")}
-    for c in plot_curves(runs, out, lines, metric=metric):
-        last = f"{100 * c.mean[-1]:.0f}% +- {100 * c.sem[-1]:.0f}" if len(c.mean) else "-"
-        console.print(
-            f"{c.method}{' +turn' if c.turn else ''} on {c.task}: {plural(c.seeds, 'seed')}, {int(c.steps[-1])} env "
-            f"steps, success {last}, "
-            f"{c.wall_s:.0f} s per seed"
-        )
+    plot_curves(runs, out, lines, metric=metric)
+    rows = [summarize_run(r).markdown_row() for r in runs]
+    if markdown:
+        print(SUMMARY_HEADER)
+        print("\n".join(rows))
+    else:
+        header = [c.strip() for c in SUMMARY_HEADER.splitlines()[0].strip("|").split("|")]
+        table = Table(title="success on the held-out seeds (mean action) +- 1 standard error over seeds")
+        for col in header:
+            table.add_column(col)
+        for row in rows:
+            table.add_row(*(c.strip() for c in row.strip("|").split("|")))
+        console.print(table)
     console.print(f"wrote {out}")

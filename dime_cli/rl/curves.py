@@ -79,6 +79,93 @@ def read_curve(run: Path, metric: str = "eval") -> Curve:
     )
 
 
+@dataclass
+class RunSummary:
+    """One run's row of the results tables in docs/rl.md, from its ``progress.csv`` files: each figure is the mean
+    over seeds, with ``*_sem`` the standard error of that mean (0 with one seed)."""
+
+    method: str
+    task: str
+    turn: bool
+    seeds: int
+    env_steps: int
+    """Environment steps of the seed that trained least (a run may be resumed seed by seed)."""
+    start: float
+    """Success of the starting policy (row 0: the BC start of DAPG and BCRL) on the held-out seeds."""
+    start_sem: float
+    last: float
+    """Success of each seed's last evaluation."""
+    last_sem: float
+    last3: float
+    """Each seed's mean over its last three evaluations (steadier than one 10-episode evaluation)."""
+    last3_sem: float
+    train_first: float
+    """Success of the sampled training rollouts over each seed's first three iterations."""
+    train_last: float
+    """... and over its last three."""
+    wall_s: float
+    """Wall-clock seconds per seed (training and evaluations)."""
+
+    def markdown_row(self) -> str:
+        """``| method | task | observation | seeds | env steps | start | last | last 3 | training | wall |``."""
+
+        def pm(mean: float, sem: float) -> str:
+            return f"{100 * mean:.0f}% +- {100 * sem:.0f}"
+
+        return (
+            f"| {self.method.upper()} | {self.task} | {'+turn' if self.turn else '35-d'} | {self.seeds} | "
+            f"{self.env_steps:,} | {pm(self.start, self.start_sem)} | {pm(self.last, self.last_sem)} | "
+            f"{pm(self.last3, self.last3_sem)} | {100 * self.train_first:.0f}% -> {100 * self.train_last:.0f}% | "
+            f"{self.wall_s / 60:.1f} min |"
+        )
+
+
+SUMMARY_HEADER = (
+    "| method | task | observation | seeds | env steps | start (BC for DAPG, BCRL) | last evaluation | "
+    "mean of the last 3 evaluations | training-rollout success, first 3 -> last 3 iterations | "
+    "wall clock per seed |\n|---|---|---|---|---|---|---|---|---|---|"
+)
+"""The header of :meth:`RunSummary.markdown_row` rows (docs/rl.md's results tables)."""
+
+
+def _mean_sem(values: list[float]) -> tuple[float, float]:
+    a = np.asarray(values, dtype=float)
+    return float(a.mean()), float(a.std(ddof=1) / np.sqrt(len(a))) if len(a) > 1 else 0.0
+
+
+def summarize_run(run: Path) -> RunSummary:
+    """The :class:`RunSummary` of one run folder."""
+    curve = read_curve(run)  # checks the folder and that it has evaluations
+    start, last, last3, first_t, last_t, steps, walls = [], [], [], [], [], [], []
+    for f in sorted(Path(run).glob("seed_*/progress.csv")):
+        with open(f, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        evals = [float(r["eval_success"]) for r in rows if r["eval_success"] != ""]
+        train = [float(r["train_success"]) for r in rows if r["train_success"] != ""]
+        if not evals or rows[0]["eval_success"] == "":
+            continue
+        start.append(float(rows[0]["eval_success"]))
+        last.append(evals[-1])
+        last3.append(float(np.mean(evals[-3:])))
+        first_t.append(float(np.mean(train[:3])) if train else np.nan)
+        last_t.append(float(np.mean(train[-3:])) if train else np.nan)
+        steps.append(int(rows[-1]["env_steps"]))
+        walls.append(float(rows[-1]["wall_time_s"]))
+    return RunSummary(
+        curve.method,
+        curve.task,
+        curve.turn,
+        len(start),
+        min(steps),
+        *_mean_sem(start),
+        *_mean_sem(last),
+        *_mean_sem(last3),
+        float(np.mean(first_t)),
+        float(np.mean(last_t)),
+        float(np.mean(walls)),
+    )
+
+
 def plot_curves(
     runs: list[Path],
     out: Path,
