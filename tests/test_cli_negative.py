@@ -296,6 +296,17 @@ def test_ctrl_c_in_eval_and_train_exits_130(tmp_path):
     assert not (tmp_path / "bc.npz").exists()  # no half-trained policy
 
 
+@pytest.mark.parametrize("delay", [0.1, 0.3, 0.5, 0.8])
+def test_ctrl_c_while_the_command_line_loads_exits_130_without_a_traceback(delay):
+    # early enough to land in the interpreter's start, dime's imports or the commands' registration
+    proc = _dime("sim", "--task", "flip", "--headless", "--duration", "60")
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1].startswith("interrupted: ")
+
+
 def test_ctrl_c_stops_the_emulator_and_keeps_its_log(tmp_path):
     log = tmp_path / "logs" / "emu.json"
     proc = _dime("can", "emulate", "--log", str(log))

@@ -85,10 +85,10 @@ def main(argv: list[str] | None = None) -> int:
     out.set_plain(None)
     interrupts.reset()
     interrupts.install()
-    _register()
     argv = fill_optional_values(sys.argv[1:] if argv is None else list(argv))
     code = 0
     try:
+        _register()  # inside: a Ctrl-C while the commands' modules load is an interrupt like any other
         with collect_warnings():
             app(args=argv, prog_name="dime", standalone_mode=False)
     except DimeError as exc:
