@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dime_cli.errors import DimeError
-from dime_cli.rl.curves import SUMMARY_HEADER, plot_curves, read_curve, summarize_run
+from dime_cli.rl.curves import SUMMARY_COLUMNS, markdown_table, plot_curves, read_curve, summarize_run
 from dime_cli.rl.run import CSV_FIELDS
 
 
@@ -66,6 +66,7 @@ def test_a_run_summary_is_the_docs_table_row(tmp_path: Path) -> None:
     # training rows 1.. : seed 0 (0.2, 0.3, 0.7, 0.8), seed 1 (0.3, 0.3, 0.6)
     assert s.train_first == pytest.approx((0.4 + 0.4) / 2) and s.train_last == pytest.approx((0.6 + 0.4) / 2)
     assert s.wall_s == pytest.approx(35.0)  # 40 s and 30 s
-    row = s.markdown_row()
-    assert row.startswith("| DAPG | flip | +turn | 2 | 300 | 10% +- 10 | 70% +- 30 | 50% +- 30 |")
-    assert row.count("|") == SUMMARY_HEADER.splitlines()[0].count("|")
+    assert s.cells()[:8] == ["DAPG", "flip", "+turn", "2", "300", "10% +- 10", "70% +- 30", "50% +- 30"]
+    assert s.cells()[8:] == ["40% -> 50%", "0.6 min"] and len(SUMMARY_COLUMNS) == len(s.cells())
+    header, rule, row = markdown_table([s]).splitlines()
+    assert header.count("|") == rule.count("|") == row.count("|") == len(SUMMARY_COLUMNS) + 1

@@ -103,7 +103,7 @@ def curves(
     ),
 ) -> None:
     """The paper's Fig. 5: success rate against environment steps, mean +- 1 standard error over seeds."""
-    from dime_cli.rl.curves import SUMMARY_HEADER, plot_curves, read_curve, summarize_run
+    from dime_cli.rl.curves import SUMMARY_COLUMNS, markdown_table, plot_curves, read_curve, summarize_run
 
     if out.suffix.lower() != ".png":
         raise DimeError(f"--out: expected a .png file, got '{out}'")
@@ -114,16 +114,14 @@ def curves(
         for task in sorted({read_curve(r).task for r in runs}):
             lines[task] = {b: evaluate_rl(b, task, trials).success_rate for b in ("hold", "random")}
     plot_curves(runs, out, lines, metric=metric)
-    rows = [summarize_run(r).markdown_row() for r in runs]
+    summaries = [summarize_run(r) for r in runs]
     if markdown:
-        print(SUMMARY_HEADER)
-        print("\n".join(rows))
+        print(markdown_table(summaries))
     else:
-        header = [c.strip() for c in SUMMARY_HEADER.splitlines()[0].strip("|").split("|")]
         table = Table(title="success on the held-out seeds (mean action) +- 1 standard error over seeds")
-        for col in header:
+        for col in SUMMARY_COLUMNS:
             table.add_column(col)
-        for row in rows:
-            table.add_row(*(c.strip() for c in row.strip("|").split("|")))
+        for s in summaries:
+            table.add_row(*s.cells())
         console.print(table)
     console.print(f"wrote {out}")

@@ -106,26 +106,46 @@ class RunSummary:
     wall_s: float
     """Wall-clock seconds per seed (training and evaluations)."""
 
-    def markdown_row(self) -> str:
-        """``| method | task | observation | seeds | env steps | start | last | last 3 | training | wall |``."""
+    def cells(self) -> list[str]:
+        """The row's cells, in the order of :data:`SUMMARY_COLUMNS`."""
 
         def pm(mean: float, sem: float) -> str:
             return f"{100 * mean:.0f}% +- {100 * sem:.0f}"
 
-        return (
-            f"| {self.method.upper()} | {self.task} | {'+turn' if self.turn else '35-d'} | {self.seeds} | "
-            f"{self.env_steps:,} | {pm(self.start, self.start_sem)} | {pm(self.last, self.last_sem)} | "
-            f"{pm(self.last3, self.last3_sem)} | {100 * self.train_first:.0f}% -> {100 * self.train_last:.0f}% | "
-            f"{self.wall_s / 60:.1f} min |"
-        )
+        return [
+            self.method.upper(),
+            self.task,
+            "+turn" if self.turn else "35-d",
+            str(self.seeds),
+            f"{self.env_steps:,}",
+            pm(self.start, self.start_sem),
+            pm(self.last, self.last_sem),
+            pm(self.last3, self.last3_sem),
+            f"{100 * self.train_first:.0f}% -> {100 * self.train_last:.0f}%",
+            f"{self.wall_s / 60:.1f} min",
+        ]
 
 
-SUMMARY_HEADER = (
-    "| method | task | observation | seeds | env steps | start (BC for DAPG, BCRL) | last evaluation | "
-    "mean of the last 3 evaluations | training-rollout success, first 3 -> last 3 iterations | "
-    "wall clock per seed |\n|---|---|---|---|---|---|---|---|---|---|"
-)
-"""The header of :meth:`RunSummary.markdown_row` rows (docs/rl.md's results tables)."""
+SUMMARY_COLUMNS = [
+    "method",
+    "task",
+    "observation",
+    "seeds",
+    "env steps",
+    "start (BC for DAPG, BCRL)",
+    "last evaluation",
+    "mean of the last 3 evaluations",
+    "training-rollout success, first 3 -> last 3 iterations",
+    "wall clock per seed",
+]
+"""The columns of a run summary (docs/rl.md's results tables)."""
+
+
+def markdown_table(summaries: list[RunSummary]) -> str:
+    """The summaries as a Markdown table, one row per run."""
+    lines = ["| " + " | ".join(SUMMARY_COLUMNS) + " |", "|" + "---|" * len(SUMMARY_COLUMNS)]
+    lines += ["| " + " | ".join(s.cells()) + " |" for s in summaries]
+    return "\n".join(lines)
 
 
 def _mean_sem(values: list[float]) -> tuple[float, float]:
