@@ -35,8 +35,12 @@ def test_dapg_resume_is_bit_for_bit_and_the_policy_evaluates(
     assert "rl:dapg on flip: 0/1 succeeded" in capsys.readouterr().out
     assert main(["eval", "--policy", str(whole / "seed_0" / "policy.npz"), "--task", "spin", "--trials", "1"]) == 2
     assert "trained for task 'flip', not 'spin'" in capsys.readouterr().err
-    assert main(["eval", "--policy", str(whole / "seed_0" / "policy.npz"), "--option", "time_limit=1"]) == 2
-    assert "is an RL policy, which runs in the environment it was trained in" in capsys.readouterr().err
+    for flag in (["--option", "time_limit=1"], ["--action-hz", "30"], ["--privileged"]):
+        assert main(["eval", "--policy", str(whole / "seed_0" / "policy.npz"), *flag]) == 2
+        assert f"{flag[0]}: " in (err := capsys.readouterr().err) and "is an RL policy, which runs in" in err
+    video = tmp_path / "dapg.mp4"
+    assert main(["eval", "--policy", str(whole / "seed_0" / "policy.npz"), "--trials", "1", "--out", str(video)]) == 0
+    assert f"wrote {video}" in capsys.readouterr().out and video.stat().st_size > 1000
 
 
 @pytest.mark.parametrize("method", ["ppo", "bcrl", "npg"])

@@ -1,4 +1,5 @@
-"""dime eval's RL side: the baselines act as they should, and only rl files are taken as RL policies."""
+"""dime eval's RL side: the baselines act as they should, filmed trials are the unfilmed ones, and only rl files are
+taken as RL policies."""
 
 from __future__ import annotations
 
@@ -31,3 +32,19 @@ def test_only_rl_files_are_rl_policies(tmp_path: Path) -> None:
     save_npz(tmp_path / "inn.npz", "inn", "flip", {}, {"x": np.zeros(1)})
     save_npz(tmp_path / "rl.npz", "rl", "flip", {"env": {"task": "flip"}}, {"log_std": np.zeros(16)})
     assert not is_rl_policy(tmp_path / "inn.npz") and is_rl_policy(tmp_path / "rl.npz")
+
+
+def test_filmed_trials_are_the_trials_a_runner_gives(tmp_path: Path) -> None:
+    import cv2
+
+    short = {"horizon_s": 0.5}
+    video = tmp_path / "clips" / "random.mp4"
+    filmed = evaluate_rl("random", "flip", 2, seed=3, env_overrides=short, video=video, video_size=(96, 72))
+    plain = evaluate_rl("random", "flip", 2, seed=3, env_overrides=short)
+    assert filmed.trials == plain.trials and [t.seed for t in filmed.trials] == [3, 4]
+    cap = cv2.VideoCapture(str(video))
+    frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    ok, frame = cap.read()
+    cap.release()
+    # the first trial only (video_trials = 1): 0.5 s and 0.6 s past it at 30 fps
+    assert ok and frame.shape[:2] == (72, 96) and 25 <= frames <= 40

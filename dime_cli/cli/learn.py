@@ -224,10 +224,13 @@ def eval_(
 
     task_options = parse_options(option, "time_limit=60")
     if policy.endswith(".npz") and is_rl_policy(Path(policy)):
-        if task_options:
-            raise DimeError(f"--option: {policy} is an RL policy, which runs in the environment it was trained in")
+        given = {"--option": bool(task_options), "--action-hz": action_hz is not None, "--privileged": privileged,
+                 "--data": data is not None}  # fmt: skip
+        refused = [flag for flag, on in given.items() if on]
+        if refused:
+            raise DimeError(f"{refused[0]}: {policy} is an RL policy, which runs in the environment it was trained in")
         with make_runner(workers if trials > 1 else 1, ray_address) as runner:
-            _eval_rl(policy, task, trials, seed, as_json, runner)
+            _eval_rl(policy, task, trials, seed, as_json, runner, video, video_trials, parse_size(view_size))
         return
     base, options = resolve_task(task or "rotate")
     options |= task_options
@@ -287,20 +290,36 @@ def eval_(
         console.print(f"wrote {video}")
 
 
-def _eval_rl(policy: str, task: str | None, trials: int, seed: int, as_json: bool, runner: Runner) -> None:
+def _eval_rl(
+    policy: str,
+    task: str | None,
+    trials: int,
+    seed: int,
+    as_json: bool,
+    runner: Runner,
+    video: Path | None,
+    video_trials: int,
+    size: tuple[int, int],
+) -> None:
     from dime_cli.rl.evaluate import evaluate_rl
 
+    def run(progress=None):
+        return evaluate_rl(policy, task, trials, seed, progress, runner=runner, video=video,
+                           video_trials=video_trials, video_size=size)  # fmt: skip
+
     if as_json:
-        print_json(evaluate_rl(policy, task, trials, seed, runner=runner).to_dict())
+        print_json(run().to_dict())
         return
     with _progress() as bar:
         job = bar.add_task(f"eval {policy}", total=trials, info="")
-        result = evaluate_rl(policy, task, trials, seed, lambda i, r: bar.update(job, completed=i + 1), runner=runner)
+        result = run(lambda i, r: bar.update(job, completed=i + 1))
     lo, hi = result.interval
     console.print(
         f"{result.policy} on {result.task}: {result.successes}/{len(result.trials)} succeeded "
         f"({100 * result.success_rate:.0f}%, 95% Wilson {100 * lo:.0f}-{100 * hi:.0f}%)"
     )
+    if video is not None:
+        console.print(f"wrote {video}")
 
 
 @app.command("table")

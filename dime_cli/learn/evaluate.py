@@ -20,6 +20,7 @@ from dime_cli.errors import DimeError
 from dime_cli.learn.policy import Policy
 from dime_cli.learn.rollout import SimConfig, TaskSim
 from dime_cli.learn.runner import RolloutJob, RolloutResult, Runner, SerialRunner, TrialResult, run_episode
+from dime_cli.rates import CONTROL_HZ
 
 VIDEO_SIZE = (480, 360)
 """Width and height of ``--video`` frames: the ``side`` camera at 4:3 shows the whole hand, thumb included."""
@@ -155,7 +156,8 @@ def evaluate(
     goals = tuple(dict(g) for g in also)
     result = EvalResult(task, dict(options or {}), policy.kind)
     result.also = [EvalResult(task, dict(g), policy.kind) for g in goals]
-    filmed = min(video_trials, trials) if video is not None else 0
+    n_filmed = min(video_trials, trials) if video is not None else 0
+    jobs = [RolloutJob(task, seed + i, dict(options or {}), config, also=goals) for i in range(trials)]
     done: dict[int, RolloutResult] = {}
 
     def keep(runs: Iterable[RolloutResult]) -> None:
@@ -167,7 +169,12 @@ def evaluate(
     def tick(i: int, r: RolloutResult) -> None:
         done[i] = r
         if progress is not None:
-            progress(filmed + len(done) - 1, r.trial)
+            progress(n_filmed + len(done) - 1, r.trial)
+
+    def filmed(i: int, r: RolloutResult) -> None:
+        keep([r])
+        if progress is not None:
+            progress(i, r.trial)
 
     try:
         try:
@@ -175,11 +182,10 @@ def evaluate(
             for g in goals:
                 sim.judge(g)  # and a goal that cannot be judged on these episodes
             if video is not None:
-                _filmed(sim, policy, seed, filmed, video, video_size, progress, goals, keep)
+                film_trials(sim, policy, jobs[:n_filmed], video, video_size, filmed)
         finally:
             sim.close()
-        jobs = [RolloutJob(task, seed + i, dict(options or {}), config, also=goals) for i in range(filmed, trials)]
-        keep((runner or SerialRunner()).run(policy, jobs, tick))
+        keep((runner or SerialRunner()).run(policy, jobs[n_filmed:], tick))
     except KeyboardInterrupt:
         keep(done[i] for i in sorted(done))
         for r in (result, *result.also):
@@ -188,34 +194,33 @@ def evaluate(
     return result
 
 
-def _filmed(
+def film_trials(
     sim: TaskSim,
     policy: Policy,
-    seed: int,
-    count: int,
+    jobs: Sequence[RolloutJob],
     video: Path,
-    size: tuple[int, int],
-    progress: Callable[[int, TrialResult], None] | None,
-    goals: tuple[dict[str, Any], ...],
-    keep: Callable[[list[RolloutResult]], None],
-) -> None:
-    """The first ``count`` trials in this process, filmed at the camera rate; Ctrl-C keeps the video of what ran."""
+    size: tuple[int, int] = VIDEO_SIZE,
+    done: Callable[[int, RolloutResult], None] | None = None,
+) -> list[RolloutResult]:
+    """Run ``jobs`` in ``sim`` (this process), filmed one after another at the camera rate into ``video``; each
+    goes on ``VIDEO_AFTER_S`` past its outcome with the hand holding its last goal (for the video only), and
+    ``done(i, result)`` hears of it. Ctrl-C keeps the video of what ran (and what ``done`` kept)."""
     from dime_cli.render import SceneVideo
 
     film = _Film(sim, SceneVideo(sim.model, video, VIDEO_FPS, size, camera="side", compose=_caption))
     sim.state_hooks.append(film.on_state)
+    results: list[RolloutResult] = []
     ok = False
     try:
-        for i in range(count):
-            film.start(f"{sim.task_name} seed {seed + i}")
-            r = run_episode(sim, policy, RolloutJob(sim.task_name, seed + i, sim.options, sim.sim_config, also=goals))
-            keep([r])
-            # Go on briefly past the outcome (the hand holding where it is), for the video only.
-            film.caption = f"{sim.task_name} seed {seed + i}  {r.trial.outcome.upper()} at {r.trial.time:.2f} s"
-            for _ in range(max(1, math.ceil(VIDEO_AFTER_S * sim.config.action_hz))):
-                sim.step(sim.fingertips(), stop_on_done=False)
-            if progress is not None:
-                progress(i, r.trial)
+        for i, job in enumerate(jobs):
+            film.start(f"{sim.task_name} seed {job.seed}")
+            r = run_episode(sim, policy, job)
+            results.append(r)
+            film.caption = f"{sim.task_name} seed {job.seed}  {r.trial.outcome.upper()} at {r.trial.time:.2f} s"
+            for _ in range(max(1, round(VIDEO_AFTER_S * CONTROL_HZ))):
+                sim.step()  # one control period, the goals as the episode left them
+            if done is not None:
+                done(i, r)
         ok = True
     except KeyboardInterrupt:
         ok = True
@@ -223,6 +228,7 @@ def _filmed(
     finally:
         sim.state_hooks.remove(film.on_state)
         film.video.close(ok)
+    return results
 
 
 class _Film:

@@ -10,8 +10,9 @@ from typing import Any
 import numpy as np
 
 from dime_cli.errors import DimeError
-from dime_cli.learn.evaluate import EvalResult, TrialResult
+from dime_cli.learn.evaluate import VIDEO_SIZE, EvalResult, TrialResult, film_trials
 from dime_cli.learn.policy import read_npz
+from dime_cli.learn.rollout import TaskSim
 from dime_cli.learn.runner import RolloutResult, Runner, SerialRunner
 from dime_cli.rl.arrays import KIND, GaussianPolicy
 from dime_cli.rl.env import ACTION_DIM, OBS_DIM, RLEnvConfig
@@ -43,10 +44,14 @@ def evaluate_rl(
     progress: Callable[[int, TrialResult], None] | None = None,
     env_overrides: dict[str, Any] | None = None,
     runner: Runner | None = None,
+    video: Path | None = None,
+    video_trials: int = 1,
+    video_size: tuple[int, int] = VIDEO_SIZE,
 ) -> EvalResult:
     """Run ``trials`` episodes (reset seeds seed, seed+1, ...) of an RL policy file, acting with the policy's mean,
     or of the baseline ``hold`` or ``random`` (then ``task`` names the task), on ``runner`` (default: this
-    process; every runner gives the same trials)."""
+    process; every runner gives the same trials). ``video``: the first ``video_trials`` run in this process,
+    filmed (the same trials as unfilmed)."""
     if trials < 1:
         raise DimeError(f"--trials: expected at least 1, got {trials}")
     if str(policy) in ("hold", "random"):
@@ -75,5 +80,12 @@ def evaluate_rl(
             progress(finished - 1, r.trial)
 
     pol = GaussianPolicy.in_env(env_cfg, arrays)
-    result.trials.extend(r.trial for r in (runner or SerialRunner()).run(pol, jobs, tick))
+    n_filmed = min(video_trials, trials) if video is not None else 0
+    if video is not None:
+        sim = TaskSim(env_cfg.task, env_cfg.task_options, env_cfg.sim)
+        try:
+            result.trials.extend(r.trial for r in film_trials(sim, pol, jobs[:n_filmed], video, video_size, tick))
+        finally:
+            sim.close()
+    result.trials.extend(r.trial for r in (runner or SerialRunner()).run(pol, jobs[n_filmed:], tick))
     return result
