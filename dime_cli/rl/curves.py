@@ -199,6 +199,7 @@ def plot_curves(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
 
     curves = [read_curve(r, metric) for r in runs]
     order = {"flip": 0, "spin": 1, "rotate": 2}
@@ -214,6 +215,7 @@ def plot_curves(
             ax.axhline(100 * value, color="grey", ls=["--", ":"][i % 2], lw=1, label=f"{name} baseline")
         ax.set_title(task.capitalize())
         ax.set_xlabel("environment steps")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
         ax.set_ylim(-3, 103)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
