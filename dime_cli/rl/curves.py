@@ -7,6 +7,7 @@ import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -46,34 +47,48 @@ METRICS = {"eval": "eval_success", "train": "train_success"}
 what mjrl logs as success_rate during training)."""
 
 
+def _read_run(run: Path) -> tuple[dict[str, Any], list[list[dict[str, str]]]]:
+    """A run folder's ``config.json`` and each seed's ``progress.csv`` rows, in seed-folder order."""
+    cfg_path = Path(run) / "config.json"
+    if not cfg_path.is_file():
+        raise DimeError(f"{run}: not a run folder of 'dime train' (no config.json)")
+    seeds = []
+    for f in sorted(Path(run).glob("seed_*/progress.csv")):
+        with open(f, newline="") as fh:
+            seeds.append(list(csv.DictReader(fh)))
+    return json.loads(cfg_path.read_text()), seeds
+
+
+def _mean_sem(values: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Mean over seeds (axis 0) and its standard error (0 with one seed)."""
+    a = np.asarray(values, dtype=float)
+    sem = a.std(axis=0, ddof=1) / np.sqrt(len(a)) if len(a) > 1 else np.zeros(a.shape[1:])
+    return a.mean(axis=0), sem
+
+
 def read_curve(run: Path, metric: str = "eval") -> Curve:
     """The curve of one run folder (``metric``: eval or train)."""
     if metric not in METRICS:
         raise DimeError(f"--metric: expected eval or train, got '{metric}'")
     column = METRICS[metric]
-    cfg_path = Path(run) / "config.json"
-    if not cfg_path.is_file():
-        raise DimeError(f"{run}: not a run folder of 'dime train' (no config.json)")
-    cfg = json.loads(cfg_path.read_text())
+    cfg, seeds = _read_run(run)
     series, walls = [], []
-    for f in sorted(Path(run).glob("seed_*/progress.csv")):
-        with open(f, newline="") as fh:
-            rows = [r for r in csv.DictReader(fh) if r[column] != ""]
+    for all_rows in seeds:
+        rows = [r for r in all_rows if r[column] != ""]
         if rows:
             series.append({int(r["env_steps"]): float(r[column]) for r in rows})
             walls.append(float(rows[-1]["wall_time_s"]))
     if not series:
         raise DimeError(f"{run}: no {column} rows yet in seed_*/progress.csv")
     common = sorted(set.intersection(*(set(s) for s in series)))
-    ys = np.array([[s[k] for k in common] for s in series])
-    sem = ys.std(axis=0, ddof=1) / np.sqrt(len(ys)) if len(ys) > 1 else np.zeros(len(common))
+    mean, sem = _mean_sem([[s[k] for k in common] for s in series])
     return Curve(
         cfg["method"],
         cfg["env"]["task"],
         np.array(common),
-        ys.mean(axis=0),
+        mean,
         sem,
-        len(ys),
+        len(series),
         float(np.mean(walls)),
         bool(cfg["env"].get("turn", False)),
     )
@@ -148,18 +163,11 @@ def markdown_table(summaries: list[RunSummary]) -> str:
     return "\n".join(lines)
 
 
-def _mean_sem(values: list[float]) -> tuple[float, float]:
-    a = np.asarray(values, dtype=float)
-    return float(a.mean()), float(a.std(ddof=1) / np.sqrt(len(a))) if len(a) > 1 else 0.0
-
-
 def summarize_run(run: Path) -> RunSummary:
-    """The :class:`RunSummary` of one run folder."""
-    curve = read_curve(run)  # checks the folder and that it has evaluations
+    """The :class:`RunSummary` of one run folder (its seeds that have been evaluated)."""
+    cfg, seeds = _read_run(run)
     start, last, last3, first_t, last_t, steps, walls = [], [], [], [], [], [], []
-    for f in sorted(Path(run).glob("seed_*/progress.csv")):
-        with open(f, newline="") as fh:
-            rows = list(csv.DictReader(fh))
+    for rows in seeds:
         evals = [float(r["eval_success"]) for r in rows if r["eval_success"] != ""]
         train = [float(r["train_success"]) for r in rows if r["train_success"] != ""]
         if not evals or rows[0]["eval_success"] == "":
@@ -171,15 +179,16 @@ def summarize_run(run: Path) -> RunSummary:
         last_t.append(float(np.mean(train[-3:])) if train else np.nan)
         steps.append(int(rows[-1]["env_steps"]))
         walls.append(float(rows[-1]["wall_time_s"]))
+    if not start:
+        raise DimeError(f"{run}: no eval_success rows yet in seed_*/progress.csv")
+    figures = [float(x) for values in (start, last, last3) for x in _mean_sem(values)]
     return RunSummary(
-        curve.method,
-        curve.task,
-        curve.turn,
+        cfg["method"],
+        cfg["env"]["task"],
+        bool(cfg["env"].get("turn", False)),
         len(start),
         min(steps),
-        *_mean_sem(start),
-        *_mean_sem(last),
-        *_mean_sem(last3),
+        *figures,
         float(np.mean(first_t)),
         float(np.mean(last_t)),
         float(np.mean(walls)),
