@@ -11,7 +11,7 @@ import importlib
 from collections.abc import Callable, Iterator
 from typing import Generic, TypeVar
 
-from dime_cli.errors import ConfigError
+from dime_cli.errors import ConfigError, DimeError
 
 T = TypeVar("T")
 
@@ -27,6 +27,8 @@ class Registry(Generic[T]):
         """Modules imported on the first look-up; each registers its own entries."""
         self._entries: dict[str, T] = {}
         self._loaded = not plugins
+        self._missing: dict[str, str] = {}
+        """Why a plug-in module could not be imported (a missing extra's one-line error) -> the module."""
 
     def register(self, name: str) -> Callable[[T], T]:
         """Decorator: register the decorated class or function under ``name`` (a name is registered once)."""
@@ -52,7 +54,10 @@ class Registry(Generic[T]):
         if not self._loaded:
             self._loaded = True
             for module in self.plugins:
-                importlib.import_module(module)
+                try:
+                    importlib.import_module(module)
+                except DimeError as exc:  # a plug-in of an extra that is not installed: the others still register
+                    self._missing.setdefault(str(exc), module)
 
     def get(self, name: str) -> T:
         """The entry registered under ``name`` (plug-in modules are imported only when it is not yet known)."""
@@ -61,7 +66,15 @@ class Registry(Generic[T]):
         try:
             return self._entries[name]
         except KeyError:
-            raise ConfigError(f"unknown {self.kind} {name!r} ({self.kind}s: {', '.join(self.names())})") from None
+            known = f"{self.kind}s: {', '.join(self.names())}"
+            raise ConfigError(f"unknown {self.kind} {name!r} ({known}){self.unavailable}") from None
+
+    @property
+    def unavailable(self) -> str:
+        """'; others need: <why>' when a plug-in module could not be imported (an extra that is not installed; the
+        name asked for may be one of its entries), else ''."""
+        self._load()
+        return f"; others need: {next(iter(self._missing))}" if self._missing else ""
 
     def names(self) -> list[str]:
         """The registered names: those of the plug-in modules in the plug-ins' order, the others after them, each

@@ -164,6 +164,10 @@ from dime_cli.learn.policy import Observation
 p = INNPolicy('rotate', np.zeros((2, 15)), np.ones((2, 12)))
 assert p.act(Observation(np.zeros(15), 'rotate')).shape == (4, 3)
 from dime_cli.cli import main
+inn = {str(tmp_path / "inn.npz")!r}  # INN trains and evaluates: the torch learners' modules do not hide it
+assert main(['train', 'inn', '--data', {str(DATA_DIR / "flip")!r}, '--out', inn, '--demos', '2']) == 0
+assert main(['eval', '--policy', inn, '--task', 'flip', '--trials', '1']) == 0
+assert main(['train', 'vinn', '--data', {str(DATA_DIR / "flip")!r}, '--out', inn]) == 2
 sys.exit(main(['train', 'bc', '--data', {str(DATA_DIR / "flip")!r}, '--out', {str(tmp_path / "bc.npz")!r}]))
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from dime_cli.control.backend import BACKENDS
@@ -48,6 +50,26 @@ def test_plugins_are_imported_only_for_a_name_not_yet_known() -> None:
     assert lazy.get("here") == 1  # no import attempted
     with pytest.raises(ModuleNotFoundError):
         lazy.get("elsewhere")
+
+
+def test_a_plugin_of_a_missing_extra_does_not_hide_the_others(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "dime_test_fine.py").write_text(
+        "from tests.test_registry import PARTLY\n@PARTLY.register('here')\nclass Here: pass\n"
+    )
+    (tmp_path / "dime_test_extra.py").write_text(
+        "from dime_cli.learn.extra import require\nrequire('no_such_package_dime')\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert PARTLY.get("here").__name__ == "Here" and "here" in PARTLY and PARTLY.names() == ["here"]
+    with pytest.raises(
+        ConfigError, match=r"^unknown entry 'gone' \(entrys: here\); others need: no_such_package_dime "
+    ):
+        PARTLY.get("gone")
+    assert PARTLY.unavailable.startswith("; others need: no_such_package_dime is not installed")
+
+
+PARTLY: Registry[type] = Registry("entry", plugins=("dime_test_extra", "dime_test_fine"))
+"""A registry whose first plug-in needs a package that is not installed."""
 
 
 def test_every_kind_of_choice_is_registered_beside_its_implementation() -> None:

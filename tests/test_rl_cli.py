@@ -26,13 +26,14 @@ def test_dapg_resume_is_bit_for_bit_and_the_policy_evaluates(
     whole, split = tmp_path / "whole", tmp_path / "split"
     assert main(["train", "dapg", *opts, "--steps", "12", "--out", str(whole)]) == 0
     assert main(["train", "dapg", *opts, "--steps", "6", "--out", str(split)]) == 0
-    assert main(["train", "dapg", *opts, "--steps", "12", "--out", str(split), "--resume"]) == 0
+    # the resume gives only the new budget: the task, environment, demonstrations and DAPG options are the run's
+    assert main(["train", "dapg", "--steps", "12", "--out", str(split), "--resume"]) == 0
     assert _rows(whole) == _rows(split) and [r["env_steps"] for r in _rows(whole)] == ["0", "6", "12"]
     a, b = (np.load(r / "seed_0" / "policy.npz") for r in (whole, split))
     assert all(np.array_equal(a[k], b[k]) for k in a.files)
     capsys.readouterr()
     assert main(["eval", "--policy", str(whole / "seed_0" / "policy.npz"), "--trials", "1"]) == 0
-    assert "rl:dapg on flip: 0/1 succeeded" in capsys.readouterr().out
+    assert "rl:dapg policy on flip" in (out := capsys.readouterr().out) and "\n1\t0\t0.0%\t" in out
     assert main(["eval", "--policy", str(whole / "seed_0" / "policy.npz"), "--task", "spin", "--trials", "1"]) == 2
     assert "trained for task 'flip', not 'spin'" in capsys.readouterr().err
     for flag in (["--option", "time_limit=1"], ["--action-hz", "30"], ["--privileged"]):
@@ -86,7 +87,7 @@ def test_no_turn_trains_the_35_d_observation_and_evaluates_in_it(
         widths[flag] = np.load(run / "seed_0" / "policy.npz")["w0"].shape[1]
         capsys.readouterr()
         assert main(["eval", "--policy", str(run / "seed_0" / "policy.npz"), "--trials", "1"]) == 0
-        assert f"rl:{method} on flip: 0/1 succeeded" in capsys.readouterr().out
+        assert f"rl:{method} policy on flip" in (out := capsys.readouterr().out) and "\n1\t0\t0.0%\t" in out
     assert widths == {"--turn": 39, "--no-turn": 35}
 
 

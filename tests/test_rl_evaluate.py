@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from dime_cli.errors import DimeError
+from dime_cli.evaluation import EvalRequest
 from dime_cli.learn.policy import save_npz
 from dime_cli.rl.arrays import numpy_mean
 from dime_cli.rl.env import OBS_DIM
-from dime_cli.rl.evaluate import baseline_arrays, evaluate_rl, is_rl_policy
+from dime_cli.rl.evaluate import baseline_arrays, evaluate_rl
 
 
 def test_baselines() -> None:
@@ -31,7 +32,8 @@ def test_baselines() -> None:
 def test_only_rl_files_are_rl_policies(tmp_path: Path) -> None:
     save_npz(tmp_path / "inn.npz", "inn", "flip", {}, {"x": np.zeros(1)})
     save_npz(tmp_path / "rl.npz", "rl", "flip", {"env": {"task": "flip"}}, {"log_std": np.zeros(16)})
-    assert not is_rl_policy(tmp_path / "inn.npz") and is_rl_policy(tmp_path / "rl.npz")
+    assert not EvalRequest(str(tmp_path / "inn.npz")).is_rl and EvalRequest(str(tmp_path / "rl.npz")).is_rl
+    assert not EvalRequest("scripted").is_rl
 
 
 def test_filmed_trials_are_the_trials_a_runner_gives(tmp_path: Path) -> None:
@@ -48,3 +50,12 @@ def test_filmed_trials_are_the_trials_a_runner_gives(tmp_path: Path) -> None:
     cap.release()
     # the first trial only (video_trials = 1): 0.5 s and 0.6 s past it at 30 fps
     assert ok and frame.shape[:2] == (72, 96) and 25 <= frames <= 40
+
+
+def test_ctrl_c_keeps_the_trials_that_finished() -> None:
+    def stop_after_two(i: int, trial: object) -> None:
+        if i == 1:
+            raise KeyboardInterrupt
+
+    result = evaluate_rl("hold", "flip", 4, seed=2, progress=stop_after_two, env_overrides={"horizon_s": 0.3})
+    assert result.interrupted and [t.seed for t in result.trials] == [2, 3]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 
 from dime_cli.errors import ConfigError, DimeError
 from dime_cli.rl.env import RLEnvConfig
-from dime_cli.rl.run import CSV_FIELDS, RunConfig, parse_seeds, train_run
+from dime_cli.rl.run import CSV_FIELDS, RunConfig, parse_seeds, run_config, train_run
 
 TINY = RLEnvConfig(task="flip", horizon_s=0.3)
 
@@ -97,3 +98,41 @@ def test_one_seed_gives_one_dapg_run_on_every_runner_and_across_a_resume(
     for rows, policy in (_dapg(tmp_path / "other", 12, **other), _dapg(tmp_path / "split", 12, True, **other)):
         assert rows == serial_rows
         assert all(np.array_equal(policy[k], serial_policy[k]) for k in serial_policy)
+
+
+def test_a_resume_takes_the_runs_settings_for_what_is_not_given_and_names_what_differs(tmp_path: Path) -> None:
+    run = tmp_path / "r"
+    started = run_config(
+        "npg",
+        run,
+        False,
+        task="flip",
+        steps=6,
+        seeds="1",
+        horizon_s=0.3,
+        eval_every=2,
+        eval_episodes=1,
+        algo={"episodes_per_iter": 2},
+    )
+    assert (started.env.action_hz, started.env.turn, started.demos) == (10.0, False, None)
+    train_run(started, run)
+    with pytest.raises(DimeError, match="no run to resume"):
+        run_config("npg", tmp_path / "none", True)
+    resumed = run_config("npg", run, True, steps=12)
+    assert resumed.to_dict() == {**started.to_dict(), "steps": 12}
+    assert run_config("npg", run, True).steps == 6  # nothing given: finish the run as it was started
+    assert run_config("npg", run, True, seeds="3").seeds == [3]  # an added seed; config.json keeps both
+    train_run(resumed, run, resume=True)
+    assert [r["env_steps"] for r in _rows(run / "seed_1")] == ["0", "6", "12"]
+    for given, named in [
+        ({"eval_every": 1}, "eval_every (the run's: 2, given: 1)"),
+        ({"horizon_s": 0.4}, "env.horizon_s (the run's: 0.3, given: 0.4)"),
+        ({"task": "spin"}, "env.task (the run's: 'flip', given: 'spin')"),
+        ({"algo": {"episodes_per_iter": 3}}, "algo"),
+    ]:
+        with pytest.raises(DimeError, match=re.escape(named)):
+            train_run(run_config("npg", run, True, **given), run, resume=True)  # type: ignore[arg-type]
+    with pytest.raises(DimeError, match="different method"):
+        train_run(run_config("dapg", run, True), run, resume=True)
+    with pytest.raises(DimeError, match="--task: 'npg' trains on a task"):
+        run_config("npg", tmp_path / "new", False)

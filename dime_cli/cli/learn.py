@@ -19,7 +19,7 @@ from dime_cli.errors import DimeError
 
 if TYPE_CHECKING:
     from dime_cli.learn.evaluate import EvalResult
-    from dime_cli.learn.runner import Runner
+    from dime_cli.learn.runner import TrialResult
 
 
 def _progress() -> Progress:
@@ -77,22 +77,37 @@ def train(
         help="Any config field of the learner, KEY=VALUE (repeatable); VINN's BYOL fields as byol_KEY=VALUE; "
         "RL: DAPGConfig or PPOConfig fields.",
     ),
-    steps: int = typer.Option(20000, "--steps", min=1, help="RL: environment steps per seed."),
-    seeds: str = typer.Option("0", "--seeds", help="RL: run seeds, e.g. 0-9 or 0,2,5 (one run each)."),
-    resume: bool = typer.Option(False, "--resume", help="RL: continue the run in --out from its checkpoints."),
+    steps: int | None = typer.Option(
+        None, "--steps", min=1, help="RL: environment steps per seed (default 20000; --resume: the run's)."
+    ),
+    seeds: str | None = typer.Option(
+        None, "--seeds", help="RL: run seeds, e.g. 0-9 or 0,2,5, one run each (default 0; --resume: the run's)."
+    ),
+    resume: bool = typer.Option(
+        False,
+        "--resume",
+        help="RL: continue the run in --out from its checkpoints; options not given take the run's settings.",
+    ),
     workers: int | None = WORKERS,
     ray_address: str | None = RAY_ADDRESS,
-    action_hz: float = typer.Option(10.0, "--action-hz", help="RL: rate of the joint-target actions (Hz)."),
+    action_hz: float | None = typer.Option(
+        None, "--action-hz", help="RL: rate of the joint-target actions (Hz; default 10)."
+    ),
     horizon: float | None = typer.Option(
         None, "--horizon", help="RL: episode length (s); default flip 2.5, spin 10, rotate 30."
     ),
-    turn: bool = typer.Option(
-        False,
+    turn: bool | None = typer.Option(
+        None,
         "--turn/--no-turn",
-        help="RL: also observe the object's turn since the episode's start (39-d; docs/rl.md measures it).",
+        help="RL: also observe the object's turn since the episode's start (39-d; docs/rl.md measures it; "
+        "default off).",
     ),
-    eval_every: int = typer.Option(1, "--eval-every", min=1, help="RL: evaluate every N iterations."),
-    eval_episodes: int = typer.Option(10, "--eval-episodes", min=1, help="RL: held-out evaluation episodes."),
+    eval_every: int | None = typer.Option(
+        None, "--eval-every", min=1, help="RL: evaluate every N iterations (default 1)."
+    ),
+    eval_episodes: int | None = typer.Option(
+        None, "--eval-episodes", min=1, help="RL: held-out evaluation episodes (default 10)."
+    ),
 ) -> None:
     """Train a policy on recorded episodes and save it to one file; or train RL in simulation into a run folder."""
     from dime_cli.rl.methods import METHODS as RL_METHODS
@@ -125,7 +140,8 @@ def train(
     from dime_cli.learn.train import LEARNERS, train_policy
 
     if method not in LEARNERS:
-        raise DimeError(f"unknown method '{method}' (methods: {', '.join([*LEARNERS.names(), *RL_METHODS])})")
+        names = ", ".join([*LEARNERS.names(), *RL_METHODS])
+        raise DimeError(f"unknown method '{method}' (methods: {names}){LEARNERS.unavailable}")
     from dime_cli.tasks import resolve_task
 
     base = None if task is None else resolve_task(task)[0]
@@ -217,64 +233,46 @@ def eval_(
 ) -> None:
     """Evaluate a policy in MuJoCo: success rate with a 95% Wilson interval and mean time to success."""
     from dime_cli.cli.argv import parse_size
-    from dime_cli.learn.evaluate import evaluate, make_policy
+    from dime_cli.evaluation import EvalRequest, evaluate_request
     from dime_cli.learn.runner import make_runner
-    from dime_cli.rl.evaluate import is_rl_policy
-    from dime_cli.tasks import resolve_task
 
-    task_options = parse_options(option, "time_limit=60")
-    if policy.endswith(".npz") and is_rl_policy(Path(policy)):
-        given = {"--option": bool(task_options), "--action-hz": action_hz is not None, "--privileged": privileged,
-                 "--data": data is not None}  # fmt: skip
-        refused = [flag for flag, on in given.items() if on]
-        if refused:
-            raise DimeError(f"{refused[0]}: {policy} is an RL policy, which runs in the environment it was trained in")
-        with make_runner(workers if trials > 1 else 1, ray_address) as runner:
-            _eval_rl(policy, task, trials, seed, as_json, runner, video, video_trials, parse_size(view_size))
-        return
-    base, options = resolve_task(task or "rotate")
-    options |= task_options
-    pol, hz = make_policy(policy, base, episode, data, action_hz)
-    task = base
-    size = parse_size(view_size)
+    request = EvalRequest(
+        policy=policy,
+        task=task,
+        trials=trials,
+        seed=seed,
+        episode=episode,
+        data=data,
+        action_hz=action_hz,
+        stream_hz=stream_hz,
+        task_options=parse_options(option, "time_limit=60"),
+        privileged=privileged,
+        video=video,
+        video_trials=video_trials,
+        video_size=parse_size(view_size),
+    )
     with make_runner(workers if trials > 1 else 1, ray_address) as runner:
-
-        def run(progress=None):
-            return evaluate(
-                pol,
-                task,
-                trials,
-                seed,
-                options,
-                hz,
-                video,
-                video_trials,
-                progress,
-                stream_hz,
-                privileged=privileged,
-                runner=runner,
-                video_size=size,
-            )
-
         if as_json:
-            result = run()
-            _note_kept(result, trials, video)
-            print_json(result.to_dict())
-            return
-        with _progress() as bar:
-            job = bar.add_task(f"eval {pol.kind} on {task}", total=trials, info="")
-            wins = [0]
+            result = evaluate_request(request, runner)
+        else:
+            with _progress() as bar:
+                job = bar.add_task(f"eval {policy}", total=trials, info="")
+                wins = [0]
 
-            def tick(i: int, r) -> None:
-                wins[0] += r.outcome == "success"
-                bar.update(job, advance=1, info=f"{wins[0]} succeeded")
+                def tick(i: int, r: TrialResult) -> None:
+                    wins[0] += r.outcome == "success"
+                    bar.update(job, advance=1, info=f"{wins[0]} succeeded")
 
-            result = run(tick)
+                result = evaluate_request(request, runner, tick)
+        runner_name = runner.name
     _note_kept(result, trials, video)
+    if as_json:
+        print_json(result.to_dict())
+        return
     lo, hi = result.interval
     stopped = f" (interrupted after {len(result.trials)} of {trials} trials)" if result.interrupted else ""
     seen = "exact object position" if privileged else "tracked object position"
-    table = Table(title=f"{pol.kind} policy on {task} ({seen}, {runner.name} runner){stopped}")
+    table = Table(title=f"{result.policy} policy on {result.task} ({seen}, {runner_name} runner){stopped}")
     for col in ("trials", "successes", "success rate", "95% Wilson", "mean time to success"):
         table.add_column(col)
     mt = result.mean_time_to_success
@@ -286,38 +284,6 @@ def eval_(
         "-" if mt is None else f"{mt:.1f} s",
     )
     console.print(table)
-    if video is not None:
-        console.print(f"wrote {video}")
-
-
-def _eval_rl(
-    policy: str,
-    task: str | None,
-    trials: int,
-    seed: int,
-    as_json: bool,
-    runner: Runner,
-    video: Path | None,
-    video_trials: int,
-    size: tuple[int, int],
-) -> None:
-    from dime_cli.rl.evaluate import evaluate_rl
-
-    def run(progress=None):
-        return evaluate_rl(policy, task, trials, seed, progress, runner=runner, video=video,
-                           video_trials=video_trials, video_size=size)  # fmt: skip
-
-    if as_json:
-        print_json(run().to_dict())
-        return
-    with _progress() as bar:
-        job = bar.add_task(f"eval {policy}", total=trials, info="")
-        result = run(lambda i, r: bar.update(job, completed=i + 1))
-    lo, hi = result.interval
-    console.print(
-        f"{result.policy} on {result.task}: {result.successes}/{len(result.trials)} succeeded "
-        f"({100 * result.success_rate:.0f}%, 95% Wilson {100 * lo:.0f}-{100 * hi:.0f}%)"
-    )
     if video is not None:
         console.print(f"wrote {video}")
 

@@ -24,41 +24,41 @@ def train_rl(
     data: Path | None,
     demos: int | None,
     out: Path,
-    steps: int,
-    seeds: str,
+    steps: int | None,
+    seeds: str | None,
     resume: bool,
     workers: int,
     ray_address: str | None,
-    action_hz: float,
+    action_hz: float | None,
     horizon: float | None,
-    turn: bool,
-    eval_every: int,
-    eval_episodes: int,
+    turn: bool | None,
+    eval_every: int | None,
+    eval_episodes: int | None,
     options: dict[str, object],
 ) -> None:
-    """Parse the RL options of ``dime train``, run it with a progress bar per seed, report where it wrote."""
-    from dime_cli.rl.env import RLEnvConfig
-    from dime_cli.rl.run import RunConfig, parse_seeds, train_run
-    from dime_cli.tasks import resolve_task
+    """Parse the RL options of ``dime train``, run it with a progress bar per seed, report where it wrote; what is
+    not given takes the defaults, or with ``--resume`` the run's own settings (:func:`dime_cli.rl.run.run_config`)."""
+    from dime_cli.rl.run import run_config, train_run
 
-    if task is None:
-        raise DimeError(f"--task: '{method}' trains on a task: give --task flip, spin or rotate")
-    base, task_options = resolve_task(task)
-    if method == "ppo" and data is not None:
-        raise DimeError("--data: ppo learns from scratch and reads no demonstrations (bcrl and dapg do)")
-    config = RunConfig(
-        method=method,
-        env=RLEnvConfig(task=base, task_options=dict(task_options), action_hz=action_hz, horizon_s=horizon, turn=turn),
+    config = run_config(
+        method,
+        out,
+        resume,
+        task=task,
         steps=steps,
-        seeds=parse_seeds(seeds),
+        seeds=seeds,
         data=None if data is None else str(data),
         demos=demos,
         workers=workers,
         ray_address=ray_address,
+        action_hz=action_hz,
+        horizon_s=horizon,
+        turn=turn,
         eval_every=eval_every,
         eval_episodes=eval_episodes,
         algo=dict(options),
     )
+    steps, task = config.steps, config.env.task
     with progress(
         TextColumn("{task.description}"),
         BarColumn(),

@@ -7,3 +7,7 @@ serially, in processes or on Ray), ``arrays`` the numpy policy the runner runs, 
 Stable-Baselines3, ``run`` writes CSVs, checkpoints and resumes, ``curves`` draws Fig. 5 and ``bench`` times it.
 Why the action space is joint targets: docs/rl.md.
 """
+
+KIND = "rl"
+"""Policy-file kind of every RL policy; here, where reading it needs none of the ``learn`` extra's packages (the
+package's modules import gymnasium or torch), so ``dime eval`` tells an RL file from another on a core install."""

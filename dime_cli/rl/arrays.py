@@ -17,10 +17,8 @@ import numpy as np
 
 from dime_cli.errors import ConfigError
 from dime_cli.learn.policy import Observation, StochasticPolicy, read_npz, save_npz
+from dime_cli.rl import KIND
 from dime_cli.rl.env import RLEnvConfig, observation_width, observed
-
-KIND = "rl"
-"""Policy-file kind of every RL policy."""
 
 
 def numpy_mean(arrays: dict[str, np.ndarray], obs: np.ndarray) -> np.ndarray:

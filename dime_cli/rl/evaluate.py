@@ -9,18 +9,13 @@ from typing import Any
 
 import numpy as np
 
+from dime_cli import interrupts
 from dime_cli.errors import DimeError
 from dime_cli.learn.evaluate import VIDEO_SIZE, EvalResult, TrialResult, film_trials
-from dime_cli.learn.policy import read_npz
 from dime_cli.learn.rollout import TaskSim
 from dime_cli.learn.runner import RolloutResult, Runner, SerialRunner
-from dime_cli.rl.arrays import KIND, GaussianPolicy
+from dime_cli.rl.arrays import GaussianPolicy
 from dime_cli.rl.env import ACTION_DIM, OBS_DIM, RLEnvConfig
-
-
-def is_rl_policy(path: Path) -> bool:
-    """Whether a policy file is of kind ``rl`` (read from its metadata)."""
-    return Path(path).suffix == ".npz" and read_npz(Path(path))[0]["kind"] == KIND
 
 
 def baseline_arrays(name: str, obs_dim: int = OBS_DIM) -> dict[str, np.ndarray]:
@@ -71,21 +66,30 @@ def evaluate_rl(
         arrays = baseline_arrays(kind, env_cfg.obs_dim)
     jobs = [env_cfg.job(seed + i, seed + i if sampled else None) for i in range(trials)]
     result = EvalResult(env_cfg.task, dict(env_cfg.task_options), kind)
-    finished = 0
-
-    def tick(_: int, r: RolloutResult) -> None:  # jobs finish in any order: report how many have
-        nonlocal finished
-        finished += 1
-        if progress is not None:
-            progress(finished - 1, r.trial)
-
     pol = GaussianPolicy.in_env(env_cfg, arrays)
     n_filmed = min(video_trials, trials) if video is not None else 0
-    if video is not None:
-        sim = TaskSim(env_cfg.task, env_cfg.task_options, env_cfg.sim)
-        try:
-            result.trials.extend(r.trial for r in film_trials(sim, pol, jobs[:n_filmed], video, video_size, tick))
-        finally:
-            sim.close()
-    result.trials.extend(r.trial for r in (runner or SerialRunner()).run(pol, jobs[n_filmed:], tick))
+    done: dict[int, RolloutResult] = {}
+
+    def filmed(i: int, r: RolloutResult) -> None:
+        result.trials.append(r.trial)
+        if progress is not None:
+            progress(i, r.trial)
+
+    def tick(i: int, r: RolloutResult) -> None:  # jobs finish in any order: report how many have
+        done[i] = r
+        if progress is not None:
+            progress(n_filmed + len(done) - 1, r.trial)
+
+    try:
+        if video is not None:
+            sim = TaskSim(env_cfg.task, env_cfg.task_options, env_cfg.sim)
+            try:
+                film_trials(sim, pol, jobs[:n_filmed], video, video_size, filmed)
+            finally:
+                sim.close()
+        (runner or SerialRunner()).run(pol, jobs[n_filmed:], tick)
+    except KeyboardInterrupt:
+        result.interrupted = True
+        interrupts.note()  # what was kept is the caller's to say
+    result.trials.extend(done[i].trial for i in sorted(done))
     return result

@@ -15,7 +15,7 @@ import csv
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +27,7 @@ from dime_cli.registry import Registry
 from dime_cli.rl.env import RLEnvConfig
 from dime_cli.rl.methods import METHODS
 from dime_cli.rl.sampler import evaluation_jobs, sample
+from dime_cli.tasks import resolve_task
 
 TRAINERS: Registry[Callable[..., Path]] = Registry("RL method", ("dime_cli.rl.dapg_run", "dime_cli.rl.ppo"))
 """Method name -> the function that trains one seed: (config, seed, folder, resume, progress) -> policy file;
@@ -42,6 +43,8 @@ CSV_FIELDS = [
     "wall_time_s",
 ]
 """The fixed columns of ``progress.csv``; ``reward_<term>`` columns follow."""
+DEFAULT_STEPS = 20000
+"""Environment steps per seed of a new run when ``--steps`` is not given."""
 
 
 @dataclass
@@ -171,22 +174,110 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         raise DimeError(f"{path}: not a readable checkpoint ({type(exc).__name__})") from None
 
 
+def _stored_config(out: Path) -> dict[str, Any]:
+    """A run folder's config.json, with the environment fields added since it was written at their defaults
+    (which is what the run used)."""
+    cfg_path = out / "config.json"
+    if not cfg_path.is_file():
+        raise DimeError(f"{out}: no run to resume (no config.json)")
+    try:
+        old = json.loads(cfg_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise DimeError(f"{cfg_path}: not a readable run config ({type(exc).__name__})") from None
+    if not isinstance(old, dict) or not isinstance(old.get("env"), dict) or "method" not in old:
+        raise DimeError(f"{cfg_path}: not a run config (expected an object with 'method' and 'env')")
+    old["env"] = {**asdict(RLEnvConfig()), **old["env"]}
+    return old
+
+
+def read_run_config(out: Path) -> RunConfig:
+    """The :class:`RunConfig` a run folder was last trained with (``config.json``)."""
+    old = _stored_config(Path(out))
+    known = {f.name for f in fields(RunConfig)}
+    env_known = {f.name for f in fields(RLEnvConfig)}
+    env = RLEnvConfig(**{k: v for k, v in old["env"].items() if k in env_known})
+    return RunConfig(**{**{k: v for k, v in old.items() if k in known}, "env": env})
+
+
+def run_config(
+    method: str,
+    out: Path,
+    resume: bool,
+    *,
+    task: str | None = None,
+    steps: int | None = None,
+    seeds: str | None = None,
+    data: str | None = None,
+    demos: int | None = None,
+    workers: int = 1,
+    ray_address: str | None = None,
+    action_hz: float | None = None,
+    horizon_s: float | None = None,
+    turn: bool | None = None,
+    eval_every: int | None = None,
+    eval_episodes: int | None = None,
+    algo: dict[str, Any] | None = None,
+) -> RunConfig:
+    """The run ``dime train METHOD`` asks for. A new run takes the defaults for what is not given (``task`` is
+    required); ``resume`` takes the run's own settings for them, so ``dime train dapg --out RUN --resume`` finishes an
+    interrupted run, and ``--steps N`` extends it. A given setting that differs from the run's is refused by
+    :func:`prepare_run`, except the budget (``steps``, added ``seeds``) and the sampler (``workers``,
+    ``ray_address``)."""
+    base = read_run_config(Path(out)) if resume else None
+    if task is not None:
+        name, task_options = resolve_task(task)
+        env_task: dict[str, Any] = {"task": name, "task_options": dict(task_options)}
+    elif base is not None:
+        env_task = {"task": base.env.task, "task_options": dict(base.env.task_options)}
+    else:
+        raise DimeError(f"--task: '{method}' trains on a task: give --task flip, spin or rotate")
+    if method == "ppo" and data is not None:
+        raise DimeError("--data: ppo learns from scratch and reads no demonstrations (bcrl and dapg do)")
+    start = base if base is not None else RunConfig(method, RLEnvConfig(**env_task), steps=DEFAULT_STEPS, seeds=[0])
+    env = replace(
+        start.env,
+        **env_task,
+        **{k: v for k, v in {"action_hz": action_hz, "horizon_s": horizon_s, "turn": turn}.items() if v is not None},
+    )
+    return RunConfig(
+        method=method,
+        env=env,
+        steps=start.steps if steps is None else steps,
+        seeds=start.seeds if seeds is None else parse_seeds(seeds),
+        data=start.data if data is None else data,
+        demos=start.demos if demos is None else demos,
+        workers=workers,
+        ray_address=ray_address,
+        eval_every=start.eval_every if eval_every is None else eval_every,
+        eval_episodes=start.eval_episodes if eval_episodes is None else eval_episodes,
+        algo={**start.algo, **(algo or {})},
+    )
+
+
+def _differences(old: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
+    """'field (the run's: A, given: B)' for each field that differs; the environment's by its own fields."""
+    out = []
+    for k in new:
+        if isinstance(old.get(k), dict) and isinstance(new[k], dict) and k == "env":
+            out += _differences(old[k], new[k], f"{k}.")
+        elif old.get(k) != new[k]:
+            out.append(f"{prefix}{k} (the run's: {old.get(k)!r}, given: {new[k]!r})")
+    return out
+
+
 def prepare_run(out: Path, config: RunConfig, resume: bool) -> None:
     """Create the run folder (refusing to overwrite one), or check that a resumed run is the same run; a resume may
     add seeds (``config.json`` then lists them all) and change the budget and the sampler."""
     cfg_path = out / "config.json"
     new = config.to_dict()
     if resume:
-        if not cfg_path.is_file():
-            raise DimeError(f"{out}: no run to resume (no config.json)")
-        old = json.loads(cfg_path.read_text())
-        if isinstance(old.get("env"), dict):
-            # an environment field added since the run started takes its default, which is what the run used
-            old["env"] = {**asdict(RLEnvConfig()), **old["env"]}
+        old = _stored_config(out)
         free = ("steps", "seeds", "workers", "ray_address")
-        changed = [k for k in new if k not in free and old.get(k) != new[k]]
+        changed = _differences(
+            {k: v for k, v in old.items() if k not in free}, {k: v for k, v in new.items() if k not in free}
+        )
         if changed:
-            raise DimeError(f"{out}: --resume with a different {', '.join(changed)} than the run was started with")
+            raise DimeError(f"{out}: --resume with a different {'; '.join(changed)} than the run was started with")
         new["seeds"] = sorted(set(old.get("seeds", [])) | set(config.seeds))
     elif cfg_path.exists():
         raise DimeError(f"{out}: a run is already there: give another --out, or --resume it")
