@@ -69,7 +69,8 @@ def test_each_rl_method_trains_and_plots(method: str, tmp_path: Path, capsys: py
     assert main(["plot", "curves", str(run), "--out", str(fig)]) == 0
     assert fig.stat().st_size > 1000 and "wall clock per seed" in capsys.readouterr().out
     assert main(["plot", "curves", str(run), "--out", str(fig), "--markdown"]) == 0
-    assert f"\n| {method.upper()} | flip | 35-d | 2 | 3 | " in capsys.readouterr().out
+    row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith(f"| {method.upper()} |"))
+    assert row.startswith(f"| {method.upper()} | flip | 35-d | ") and "horizon=0.3 s" in row and " | 2 | 3 | " in row
 
 
 @pytest.mark.parametrize("method", ["dapg", "bcrl"])

@@ -46,6 +46,18 @@ def test_mean_and_standard_error_over_seeds(tmp_path: Path) -> None:
         read_curve(tmp_path)
 
 
+def test_runs_of_one_method_with_other_settings_tell_apart(tmp_path: Path) -> None:
+    base = _run(tmp_path / "a", "bcrl", "flip", [[0.0, 0.5]])
+    tuned = _run(tmp_path / "b", "bcrl", "flip", [[0.0, 0.7]])
+    cfg = {"method": "bcrl", "env": {"task": "flip", "action_hz": 30.0, "horizon_s": 2.0}, "demos": 10,
+           "data": "/x/demos_spin150", "algo": {"learning_rate": 0.0001, "episodes_per_env": 8}}  # fmt: skip
+    (tuned / "config.json").write_text(json.dumps(cfg))
+    labels = [c.label for c in plot_curves([base, tuned], tmp_path / "fig.png")]
+    options = "learning_rate=0.0001, episodes_per_env=8, action_hz=30, horizon=2 s, demos=10, data=demos_spin150"
+    assert labels == ["BCRL (1 seed)", f"BCRL (1 seed, {options})"]
+    assert [summarize_run(r).cells()[3] for r in (base, tuned)] == ["-", options]
+
+
 def test_a_run_summary_is_the_docs_table_row(tmp_path: Path) -> None:
     run = _run(tmp_path / "d", "dapg", "flip", [[0.2, 0.4, 0.6, 0.8, 1.0], [0.0, 0.0, 0.2, 0.4]], turn=True)
     for s, train in enumerate([[0.1, 0.2, 0.3, 0.7, 0.8], [0.0, 0.3, 0.3, 0.6]]):
@@ -66,7 +78,7 @@ def test_a_run_summary_is_the_docs_table_row(tmp_path: Path) -> None:
     # training rows 1.. : seed 0 (0.2, 0.3, 0.7, 0.8), seed 1 (0.3, 0.3, 0.6)
     assert s.train_first == pytest.approx((0.4 + 0.4) / 2) and s.train_last == pytest.approx((0.6 + 0.4) / 2)
     assert s.wall_s == pytest.approx(35.0)  # 40 s and 30 s
-    assert s.cells()[:8] == ["DAPG", "flip", "+turn", "2", "300", "10% +- 10", "70% +- 30", "50% +- 30"]
-    assert s.cells()[8:] == ["40% -> 50%", "0.6 min"] and len(SUMMARY_COLUMNS) == len(s.cells())
+    assert s.cells()[:9] == ["DAPG", "flip", "+turn", "-", "2", "300", "10% +- 10", "70% +- 30", "50% +- 30"]
+    assert s.cells()[9:] == ["40% -> 50%", "0.6 min"] and len(SUMMARY_COLUMNS) == len(s.cells())
     header, rule, row = markdown_table([s]).splitlines()
     assert header.count("|") == rule.count("|") == row.count("|") == len(SUMMARY_COLUMNS) + 1

@@ -34,12 +34,32 @@ class Curve:
     """Mean wall-clock seconds per seed."""
     turn: bool = False
     """The run observed the object's turn (``--turn``): labelled ``+turn``, drawn dashed."""
+    options: str = ""
+    """What the run set away from the defaults (:func:`run_options`; '' for none), so that two runs of one method
+    tell apart in a legend."""
 
     @property
     def label(self) -> str:
-        """The legend entry: method, ``+turn``, seeds."""
+        """The legend entry: method, ``+turn``, seeds, the run's options."""
         turn = " +turn" if self.turn else ""
-        return f"{self.method.upper()}{turn} ({self.seeds} seed{'s' if self.seeds > 1 else ''})"
+        options = f", {self.options}" if self.options else ""
+        return f"{self.method.upper()}{turn} ({self.seeds} seed{'s' if self.seeds > 1 else ''}{options})"
+
+
+def run_options(cfg: dict[str, Any]) -> str:
+    """A run's settings away from the defaults, from its ``config.json``: the ``--option`` fields, the action rate
+    and horizon where given, the demonstrations where not the bundled ones (``k=v`` comma-separated; '' for none)."""
+    parts = [f"{k}={v}" for k, v in (cfg.get("algo") or {}).items()]
+    env = cfg.get("env", {})
+    if env.get("action_hz", 10.0) != 10.0:
+        parts.append(f"action_hz={env['action_hz']:g}")
+    if env.get("horizon_s") is not None:
+        parts.append(f"horizon={env['horizon_s']:g} s")
+    if cfg.get("demos") is not None:
+        parts.append(f"demos={cfg['demos']}")
+    if cfg.get("data") is not None:
+        parts.append(f"data={Path(cfg['data']).name}")
+    return ", ".join(parts)
 
 
 METRICS = {"eval": "eval_success", "train": "train_success"}
@@ -91,6 +111,7 @@ def read_curve(run: Path, metric: str = "eval") -> Curve:
         len(series),
         float(np.mean(walls)),
         bool(cfg["env"].get("turn", False)),
+        run_options(cfg),
     )
 
 
@@ -120,6 +141,8 @@ class RunSummary:
     """... and over its last three."""
     wall_s: float
     """Wall-clock seconds per seed (training and evaluations)."""
+    options: str = ""
+    """The run's settings away from the defaults (:func:`run_options`)."""
 
     def cells(self) -> list[str]:
         """The row's cells, in the order of :data:`SUMMARY_COLUMNS`."""
@@ -131,6 +154,7 @@ class RunSummary:
             self.method.upper(),
             self.task,
             "+turn" if self.turn else "35-d",
+            self.options or "-",
             str(self.seeds),
             f"{self.env_steps:,}",
             pm(self.start, self.start_sem),
@@ -145,6 +169,7 @@ SUMMARY_COLUMNS = [
     "method",
     "task",
     "observation",
+    "options",
     "seeds",
     "env steps",
     "start (BC for DAPG, BCRL)",
@@ -192,6 +217,7 @@ def summarize_run(run: Path) -> RunSummary:
         float(np.mean(first_t)),
         float(np.mean(last_t)),
         float(np.mean(walls)),
+        run_options(cfg),
     )
 
 
