@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -241,10 +242,14 @@ def plot_curves(
     tasks = sorted({c.task for c in curves}, key=lambda t: (order.get(t, 9), t))
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.4), squeeze=False)
     colours = {"dapg": "tab:red", "bcrl": "tab:blue", "ppo": "tab:green", "npg": "tab:purple"}
+    more = ["tab:orange", "tab:cyan", "tab:olive", "tab:brown", "tab:pink", "tab:gray"]
     for ax, task in zip(axes[0], tasks, strict=True):
+        seen: dict[str, int] = {}
         for c in (c for c in curves if c.task == task):
-            col = colours.get(c.method)
-            ax.plot(c.steps, 100 * c.mean, color=col, ls="--" if c.turn else "-", label=c.label)
+            k = seen[c.method] = seen.get(c.method, -1) + 1  # a method's second run on a panel gets another colour
+            col = colours.get(c.method) if k == 0 else more[(k - 1) % len(more)]
+            label = textwrap.fill(c.label, 38)
+            ax.plot(c.steps, 100 * c.mean, color=col, ls="--" if c.turn else "-", label=label)
             ax.fill_between(c.steps, 100 * (c.mean - c.sem), 100 * (c.mean + c.sem), color=col, alpha=0.2)
         for i, (name, value) in enumerate(sorted((baselines or {}).get(task, {}).items())):
             ax.axhline(100 * value, color="grey", ls=["--", ":"][i % 2], lw=1, label=f"{name} baseline")
