@@ -8,7 +8,7 @@ they are imported on the first look-up of a name not yet registered, so ``dime -
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from typing import Generic, TypeVar
 
 from dime_cli.errors import ConfigError, DimeError
@@ -66,15 +66,17 @@ class Registry(Generic[T]):
         try:
             return self._entries[name]
         except KeyError:
-            known = f"{self.kind}s: {', '.join(self.names())}"
-            raise ConfigError(f"unknown {self.kind} {name!r} ({known}){self.unavailable}") from None
+            raise self.unknown(name) from None
 
-    @property
-    def unavailable(self) -> str:
-        """'; others need: <why>' when a plug-in module could not be imported (an extra that is not installed; the
-        name asked for may be one of its entries), else ''."""
-        self._load()
-        return f"; others need: {next(iter(self._missing))}" if self._missing else ""
+    def unknown(self, name: str, also: Sequence[str] = ()) -> ConfigError:
+        """The one-line error for a name that is not registered, listing the names that are (and ``also``, more
+        names the caller accepts); when a plug-in module could not be imported (an extra that is not installed,
+        which may hold the name), it says what that module needs."""
+        known = f"{self.kind}s: {', '.join([*self.names(), *also])}"
+        if self._missing:
+            why = next(iter(self._missing))
+            return ConfigError(f"{self.kind} {name!r} is not available here ({known}); others need: {why}")
+        return ConfigError(f"unknown {self.kind} {name!r} ({known})")
 
     def names(self) -> list[str]:
         """The registered names: those of the plug-in modules in the plug-ins' order, the others after them, each

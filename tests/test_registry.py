@@ -62,10 +62,10 @@ def test_a_plugin_of_a_missing_extra_does_not_hide_the_others(tmp_path: Path, mo
     monkeypatch.syspath_prepend(str(tmp_path))
     assert PARTLY.get("here").__name__ == "Here" and "here" in PARTLY and PARTLY.names() == ["here"]
     with pytest.raises(
-        ConfigError, match=r"^unknown entry 'gone' \(entrys: here\); others need: no_such_package_dime "
+        ConfigError, match=r"^entry 'gone' is not available here \(entrys: here\); others need: no_such"
     ):
         PARTLY.get("gone")
-    assert PARTLY.unavailable.startswith("; others need: no_such_package_dime is not installed")
+    assert str(PARTLY.unknown("gone", ["also"])).startswith("entry 'gone' is not available here (entrys: here, also);")
 
 
 PARTLY: Registry[type] = Registry("entry", plugins=("dime_test_extra", "dime_test_fine"))

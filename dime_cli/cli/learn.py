@@ -140,8 +140,7 @@ def train(
     from dime_cli.learn.train import LEARNERS, train_policy
 
     if method not in LEARNERS:
-        names = ", ".join([*LEARNERS.names(), *RL_METHODS])
-        raise DimeError(f"unknown method '{method}' (methods: {names}){LEARNERS.unavailable}")
+        raise LEARNERS.unknown(method, RL_METHODS)
     from dime_cli.tasks import resolve_task
 
     base = None if task is None else resolve_task(task)[0]
