@@ -8,7 +8,7 @@ camera, the size its demonstrations had).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -156,42 +156,68 @@ def evaluate(
     goals = tuple(dict(g) for g in also)
     result = EvalResult(task, dict(options or {}), policy.kind)
     result.also = [EvalResult(task, dict(g), policy.kind) for g in goals]
-    n_filmed = min(video_trials, trials) if video is not None else 0
     jobs = [RolloutJob(task, seed + i, dict(options or {}), config, also=goals) for i in range(trials)]
+    runs: list[RolloutResult] = []
+    interrupted = True
+    try:
+        policy.check(sim.reset(seed))  # refuse a policy of another task before running anything
+        for g in goals:
+            sim.judge(g)  # and a goal that cannot be judged on these episodes
+        runs, interrupted = run_trials(policy, jobs, runner, progress, video, video_trials, video_size, sim)
+    except KeyboardInterrupt:  # during the check, before the first trial
+        interrupts.note()
+    finally:
+        sim.close()
+    for r in runs:
+        result.trials.append(r.trial)
+        for judged, trial in zip(result.also, r.also, strict=True):
+            judged.trials.append(trial)
+    for r in (result, *result.also):
+        r.interrupted = interrupted  # what was kept is the caller's to say (a table drops the cell that was running)
+    return result
+
+
+def run_trials(
+    policy: Policy,
+    jobs: Sequence[RolloutJob],
+    runner: Runner | None = None,
+    progress: Callable[[int, TrialResult], None] | None = None,
+    video: Path | None = None,
+    video_trials: int = 1,
+    video_size: tuple[int, int] = VIDEO_SIZE,
+    sim: TaskSim | None = None,
+) -> tuple[list[RolloutResult], bool]:
+    """Run ``jobs`` of ``policy``: with ``video``, the first ``video_trials`` filmed in this process (in ``sim``, or
+    in a sim made for the jobs), the rest on ``runner`` (default: this process); ``progress(i, trial)`` hears of
+    each as it ends, ``i`` counting the finished ones. Returns the results in job order and whether Ctrl-C stopped
+    the run (then the finished ones only: the one running is dropped)."""
+    n_filmed = min(video_trials, len(jobs)) if video is not None else 0
     done: dict[int, RolloutResult] = {}
 
-    def keep(runs: Iterable[RolloutResult]) -> None:
-        for r in runs:
-            result.trials.append(r.trial)
-            for judged, trial in zip(result.also, r.also, strict=True):
-                judged.trials.append(trial)
-
-    def tick(i: int, r: RolloutResult) -> None:
-        done[i] = r
-        if progress is not None:
-            progress(n_filmed + len(done) - 1, r.trial)
-
     def filmed(i: int, r: RolloutResult) -> None:
-        keep([r])
+        done[i] = r
         if progress is not None:
             progress(i, r.trial)
 
+    def ran(i: int, r: RolloutResult) -> None:  # jobs finish in any order: report how many have
+        done[n_filmed + i] = r
+        if progress is not None:
+            progress(len(done) - 1, r.trial)
+
+    interrupted = False
     try:
-        try:
-            policy.check(sim.reset(seed))  # refuse a policy of another task before running anything
-            for g in goals:
-                sim.judge(g)  # and a goal that cannot be judged on these episodes
-            if video is not None:
-                film_trials(sim, policy, jobs[:n_filmed], video, video_size, filmed)
-        finally:
-            sim.close()
-        keep((runner or SerialRunner()).run(policy, jobs[n_filmed:], tick))
+        if video is not None and n_filmed:
+            film_sim = sim or TaskSim(jobs[0].task, jobs[0].options, jobs[0].sim)
+            try:
+                film_trials(film_sim, policy, jobs[:n_filmed], video, video_size, filmed)
+            finally:
+                if film_sim is not sim:
+                    film_sim.close()
+        (runner or SerialRunner()).run(policy, jobs[n_filmed:], ran)
     except KeyboardInterrupt:
-        keep(done[i] for i in sorted(done))
-        for r in (result, *result.also):
-            r.interrupted = True
-        interrupts.note()  # what was kept is the caller's to say (a table drops the cell that was running)
-    return result
+        interrupted = True
+        interrupts.note()
+    return [done[i] for i in sorted(done)], interrupted
 
 
 def film_trials(

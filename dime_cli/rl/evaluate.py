@@ -9,11 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from dime_cli import interrupts
 from dime_cli.errors import DimeError
-from dime_cli.learn.evaluate import VIDEO_SIZE, EvalResult, TrialResult, film_trials
-from dime_cli.learn.rollout import TaskSim
-from dime_cli.learn.runner import RolloutResult, Runner, SerialRunner
+from dime_cli.learn.evaluate import VIDEO_SIZE, EvalResult, TrialResult, run_trials
+from dime_cli.learn.runner import Runner
 from dime_cli.rl.arrays import GaussianPolicy
 from dime_cli.rl.env import ACTION_DIM, OBS_DIM, RLEnvConfig
 
@@ -67,29 +65,6 @@ def evaluate_rl(
     jobs = [env_cfg.job(seed + i, seed + i if sampled else None) for i in range(trials)]
     result = EvalResult(env_cfg.task, dict(env_cfg.task_options), kind)
     pol = GaussianPolicy.in_env(env_cfg, arrays)
-    n_filmed = min(video_trials, trials) if video is not None else 0
-    done: dict[int, RolloutResult] = {}
-
-    def filmed(i: int, r: RolloutResult) -> None:
-        result.trials.append(r.trial)
-        if progress is not None:
-            progress(i, r.trial)
-
-    def tick(i: int, r: RolloutResult) -> None:  # jobs finish in any order: report how many have
-        done[i] = r
-        if progress is not None:
-            progress(n_filmed + len(done) - 1, r.trial)
-
-    try:
-        if video is not None:
-            sim = TaskSim(env_cfg.task, env_cfg.task_options, env_cfg.sim)
-            try:
-                film_trials(sim, pol, jobs[:n_filmed], video, video_size, filmed)
-            finally:
-                sim.close()
-        (runner or SerialRunner()).run(pol, jobs[n_filmed:], tick)
-    except KeyboardInterrupt:
-        result.interrupted = True
-        interrupts.note()  # what was kept is the caller's to say
-    result.trials.extend(done[i].trial for i in sorted(done))
+    runs, result.interrupted = run_trials(pol, jobs, runner, progress, video, video_trials, video_size)
+    result.trials.extend(r.trial for r in runs)
     return result
