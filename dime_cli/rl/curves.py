@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from dime_cli.errors import DimeError
+from dime_cli.rl.env import RLEnvConfig, stored_env
 
 
 @dataclass
@@ -48,13 +49,14 @@ class Curve:
 
 
 def run_options(cfg: dict[str, Any]) -> str:
-    """A run's settings away from the defaults, from its ``config.json``: the ``--option`` fields, the action rate
-    and horizon where given, the demonstrations where not the bundled ones (``k=v`` comma-separated; '' for none)."""
+    """A run's settings away from the defaults, from its ``config.json`` as :func:`_read_run` reads it: the
+    ``--option`` fields, the action rate and horizon where not the defaults, the demonstrations where not the
+    bundled ones (``k=v`` comma-separated; '' for none)."""
     parts = [f"{k}={v}" for k, v in (cfg.get("algo") or {}).items()]
-    env = cfg.get("env", {})
-    if env.get("action_hz", 10.0) != 10.0:
+    env, default = cfg["env"], RLEnvConfig()
+    if env["action_hz"] != default.action_hz:
         parts.append(f"action_hz={env['action_hz']:g}")
-    if env.get("horizon_s") is not None:
+    if env["horizon_s"] != default.horizon_s:
         parts.append(f"horizon={env['horizon_s']:g} s")
     if cfg.get("demos") is not None:
         parts.append(f"demos={cfg['demos']}")
@@ -77,7 +79,8 @@ def _read_run(run: Path) -> tuple[dict[str, Any], list[list[dict[str, str]]]]:
     for f in sorted(Path(run).glob("seed_*/progress.csv")):
         with open(f, newline="") as fh:
             seeds.append(list(csv.DictReader(fh)))
-    return json.loads(cfg_path.read_text()), seeds
+    cfg = json.loads(cfg_path.read_text())
+    return {**cfg, "env": stored_env(cfg["env"])}, seeds
 
 
 def _mean_sem(values: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -111,7 +114,7 @@ def read_curve(run: Path, metric: str = "eval") -> Curve:
         sem,
         len(series),
         float(np.mean(walls)),
-        bool(cfg["env"].get("turn", False)),
+        bool(cfg["env"]["turn"]),
         run_options(cfg),
     )
 
@@ -211,7 +214,7 @@ def summarize_run(run: Path) -> RunSummary:
     return RunSummary(
         cfg["method"],
         cfg["env"]["task"],
-        bool(cfg["env"].get("turn", False)),
+        bool(cfg["env"]["turn"]),
         len(start),
         min(steps),
         *figures,

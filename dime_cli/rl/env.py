@@ -14,7 +14,7 @@ terms in ``info['terms']``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -98,6 +98,12 @@ class RLEnvConfig:
             JointTargets(self.steps),
             None if noise_seed is None else int(noise_seed),
         )
+
+
+def stored_env(env: dict[str, Any]) -> dict[str, Any]:
+    """The environment fields of a run's ``config.json``, with those added since it was written at their defaults
+    (which is what the run used)."""
+    return {**asdict(RLEnvConfig()), **env}
 
 
 def observation_width(with_turn: bool) -> int:

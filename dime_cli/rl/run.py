@@ -24,7 +24,7 @@ import numpy as np
 from dime_cli.errors import ConfigError, DimeError
 from dime_cli.learn.runner import Runner
 from dime_cli.registry import Registry
-from dime_cli.rl.env import RLEnvConfig
+from dime_cli.rl.env import RLEnvConfig, stored_env
 from dime_cli.rl.methods import METHODS
 from dime_cli.rl.sampler import evaluation_jobs, sample
 from dime_cli.tasks import resolve_task
@@ -186,7 +186,7 @@ def _stored_config(out: Path) -> dict[str, Any]:
         raise DimeError(f"{cfg_path}: not a readable run config ({type(exc).__name__})") from None
     if not isinstance(old, dict) or not isinstance(old.get("env"), dict) or "method" not in old:
         raise DimeError(f"{cfg_path}: not a run config (expected an object with 'method' and 'env')")
-    old["env"] = {**asdict(RLEnvConfig()), **old["env"]}
+    old["env"] = stored_env(old["env"])
     return old
 
 
