@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import time
+
 import numpy as np
 import pytest
 
-from dime_cli.errors import ConfigError
+from dime_cli.errors import ConfigError, DimeError
 from dime_cli.learn.baselines import RandomPolicy
+from dime_cli.learn.policy import Observation
 from dime_cli.learn.rollout import SimConfig
 from dime_cli.learn.runner import ProcessRunner, RolloutJob, SerialRunner, make_runner
 from dime_cli.learn.scripted import ScriptedPolicy
@@ -54,6 +59,33 @@ def test_worker_processes_return_the_serial_results_in_job_order() -> None:
     _same(serial, parallel)
     assert sorted(seen) == [0, 1, 2]
     assert [r.trial.seed for r in again] == [11]
+
+
+class _DiesInAWorker(ScriptedPolicy):
+    """The scripted flip operator, which kills its own process when that is not ``parent`` (the test's): a worker
+    killed mid-episode (out of memory, a crash in native code)."""
+
+    def __init__(self, parent: int) -> None:
+        super().__init__("flip", 5.0)
+        self.parent = parent
+
+    def act(self, observation: Observation) -> np.ndarray:
+        if os.getpid() != self.parent:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return super().act(observation)
+
+
+def test_a_worker_that_dies_stops_the_batch_with_one_line_and_the_pool_recovers() -> None:
+    """multiprocessing.Pool replaces a dead worker and waits for its episode forever; the runner says so instead."""
+    jobs = _jobs([31, 32, 33])
+    assert len(SerialRunner().run(_DiesInAWorker(os.getpid()), jobs[:1])) == 1  # in this process it runs
+    with ProcessRunner(2) as runner:
+        start = time.monotonic()
+        with pytest.raises(DimeError, match=r"rollout worker process died .* 0 of 3 episodes had finished") as err:
+            runner.run(_DiesInAWorker(os.getpid()), jobs)
+        assert "\n" not in str(err.value) and time.monotonic() - start < 60
+        again = runner.run(_policy(), jobs[:2])  # a new pool serves the next batch
+    _same(SerialRunner().run(_policy(), jobs[:2]), again)
 
 
 def test_make_runner_picks_serial_for_one_worker() -> None:

@@ -319,7 +319,12 @@ def _pack(policy: Policy, jobs: Sequence[RolloutJob]) -> list[tuple[str, bytes, 
 
 
 class ProcessRunner(Runner):
-    """A pool of worker processes on this machine (spawned, so no GL or thread state is inherited)."""
+    """A pool of worker processes on this machine (spawned, so no GL or thread state is inherited).
+
+    A worker that dies before its episode ends (killed, out of memory, a crash in native code, or a script that
+    starts a runner without an ``if __name__ == "__main__":`` guard, whose workers cannot start) stops the batch with
+    one :class:`~dime_cli.errors.DimeError` line instead of waiting for it forever, as a plain
+    ``multiprocessing.Pool`` would; the pool is built again on the next batch."""
 
     name = "process"
 
@@ -332,33 +337,50 @@ class ProcessRunner(Runner):
     def run(
         self, policy: Policy, jobs: Sequence[RolloutJob], progress: Callable[[int, RolloutResult], None] | None = None
     ) -> list[RolloutResult]:
+        from concurrent.futures import FIRST_COMPLETED, wait
+        from concurrent.futures.process import BrokenProcessPool
+
         if self._pool is None:
             import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
 
-            self._pool = mp.get_context("spawn").Pool(self.workers, initializer=_worker_init)
+            self._pool = ProcessPoolExecutor(self.workers, mp.get_context("spawn"), initializer=_worker_init)
         out: list[RolloutResult | None] = [None] * len(jobs)
-        payload = _pack(policy, jobs)
+        pending = {self._pool.submit(_worker_job, item): i for i, item in enumerate(_pack(policy, jobs))}
         try:
-            for i, result in self._pool.imap_unordered(_indexed, list(enumerate(payload))):
-                out[i] = result
-                if progress is not None:
-                    progress(i, result)
+            while pending:
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    i = pending.pop(future)
+                    out[i] = future.result()
+                    if progress is not None:
+                        progress(i, out[i])  # type: ignore[arg-type]
+        except BrokenProcessPool:
+            self._stop()
+            running = sorted(job.seed for job, r in zip(jobs, out, strict=True) if r is None)
+            raise DimeError(
+                f"a rollout worker process died before its episode ended (killed, out of memory, a crash in native "
+                f"code, or a script without an 'if __name__ == \"__main__\":' guard); {len(jobs) - len(running)} of "
+                f"{len(jobs)} episodes had finished, unfinished seeds {running[0]}..{running[-1]}"
+            ) from None
         except BaseException:  # Ctrl-C or a failed job: stop the workers now, not after the queue
-            self._pool.terminate()
-            self._pool.join()
-            self._pool = None
+            self._stop()
             raise
         return [r for r in out if r is not None]
 
+    def _stop(self) -> None:
+        """Stop the workers now (the running episodes too) and forget the pool."""
+        pool, self._pool = self._pool, None
+        # The executor has no public way to stop a running job before Python 3.14's terminate_workers().
+        for process in list((pool._processes or {}).values()):
+            if process.is_alive():
+                process.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
+
     def close(self) -> None:
         if self._pool is not None:
-            self._pool.close()
-            self._pool.join()
+            self._pool.shutdown(wait=True)
             self._pool = None
-
-
-def _indexed(item: tuple[int, tuple[str, bytes, RolloutJob]]) -> tuple[int, RolloutResult]:
-    return item[0], _worker_job(item[1])
 
 
 class RayRunner(Runner):
