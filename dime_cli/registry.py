@@ -27,8 +27,8 @@ class Registry(Generic[T]):
         """Modules imported on the first look-up; each registers its own entries."""
         self._entries: dict[str, T] = {}
         self._loaded = not plugins
-        self._missing: dict[str, str] = {}
-        """Why a plug-in module could not be imported (a missing extra's one-line error) -> the module."""
+        self._missing: list[str] = []
+        """Why plug-in modules could not be imported (a missing extra's one-line error each), in plug-in order."""
 
     def register(self, name: str) -> Callable[[T], T]:
         """Decorator: register the decorated class or function under ``name`` (a name is registered once)."""
@@ -57,7 +57,8 @@ class Registry(Generic[T]):
                 try:
                     importlib.import_module(module)
                 except DimeError as exc:  # a plug-in of an extra that is not installed: the others still register
-                    self._missing.setdefault(str(exc), module)
+                    if str(exc) not in self._missing:
+                        self._missing.append(str(exc))
 
     def get(self, name: str) -> T:
         """The entry registered under ``name`` (plug-in modules are imported only when it is not yet known)."""
@@ -74,7 +75,7 @@ class Registry(Generic[T]):
         which may hold the name), it says what that module needs."""
         known = f"{self.kind}s: {', '.join([*self.names(), *also])}"
         if self._missing:
-            why = next(iter(self._missing))
+            why = self._missing[0]
             return ConfigError(f"{self.kind} {name!r} is not available here ({known}); others need: {why}")
         return ConfigError(f"unknown {self.kind} {name!r} ({known})")
 
