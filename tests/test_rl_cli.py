@@ -109,3 +109,23 @@ def test_bench_rl_quick(tmp_path: Path) -> None:
     text = docs.read_text()
     assert "flip joint-target env step (10 Hz, 30 control periods)" in text and "| sampler, 1 worker (serial) |" in text
     assert text.count("raw mj_step of the same states") == 2
+
+
+def test_the_help_states_the_rl_defaults_of_the_configs() -> None:
+    """dime train's help names the RL defaults as text (the CLI imports no RL code to build it): they are the
+    configs' own."""
+    import inspect
+
+    from dime_cli.cli.learn import train
+    from dime_cli.rl.env import HORIZONS, RLEnvConfig
+    from dime_cli.rl.run import DEFAULT_STEPS, RunConfig
+
+    helps = {name: p.default.help for name, p in inspect.signature(train).parameters.items()}
+    run = RunConfig("dapg", RLEnvConfig(), steps=DEFAULT_STEPS, seeds=[0])
+    assert f"(default {DEFAULT_STEPS};" in helps["steps"]
+    assert f"(default {run.seeds[0]};" in helps["seeds"]
+    assert f"default {RLEnvConfig().action_hz:g})" in helps["action_hz"]
+    assert "default " + ", ".join(f"{t} {h:g}" for t, h in HORIZONS.items()) + "." in helps["horizon"]
+    assert f"(default {run.eval_every})" in helps["eval_every"]
+    assert f"(default {run.eval_episodes})" in helps["eval_episodes"]
+    assert ("default off" in helps["turn"]) is (not RLEnvConfig().turn)
