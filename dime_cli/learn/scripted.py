@@ -283,8 +283,11 @@ class RotateGait(Gait):
     30-45 degrees presents its edge much nearer its centre)."""
     max_depth: float = 0.05
     """Largest push depth after centring (m)."""
-    centring: float = 1.0
-    """Push depth added per metre of the cube's x offset from the palm centre (m/m)."""
+    centring: float = 0.5
+    """Push depth added per metre of the cube's x offset from the palm centre (m/m). 0.5 since 2026-12-24: on the
+    wide resets at 180 degrees, tuning seeds 4000-4119, it turns 103 of 120 cubes against 58 of 80 (seeds 4000-4079)
+    with 1.0. Why is not established: with either, the failures are stalls and cubes pushed back past the thumb's reach
+    (docs/learning.md)."""
     approach_s: float = 1.0
     """Seconds to bring the two fingers from the home pose to their start points (from above)."""
     half_size: float = 0.0225
