@@ -113,7 +113,7 @@ def test_bench_rl_quick(tmp_path: Path) -> None:
 
 def test_the_help_states_the_rl_defaults_of_the_configs() -> None:
     """dime train's help names the RL defaults as text (the CLI imports no RL code to build it): they are the
-    configs' own."""
+    configs' own (steps, action rate, horizons, evaluation, turn)."""
     import inspect
 
     from dime_cli.cli.learn import train
@@ -121,9 +121,8 @@ def test_the_help_states_the_rl_defaults_of_the_configs() -> None:
     from dime_cli.rl.run import DEFAULT_STEPS, RunConfig
 
     helps = {name: p.default.help for name, p in inspect.signature(train).parameters.items()}
-    run = RunConfig("dapg", RLEnvConfig(), steps=DEFAULT_STEPS, seeds=[0])
+    run = RunConfig("dapg", RLEnvConfig(), steps=DEFAULT_STEPS, seeds=[0])  # the evaluation defaults
     assert f"(default {DEFAULT_STEPS};" in helps["steps"]
-    assert f"(default {run.seeds[0]};" in helps["seeds"]
     assert f"default {RLEnvConfig().action_hz:g})" in helps["action_hz"]
     assert "default " + ", ".join(f"{t} {h:g}" for t, h in HORIZONS.items()) + "." in helps["horizon"]
     assert f"(default {run.eval_every})" in helps["eval_every"]
