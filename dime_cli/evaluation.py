@@ -45,6 +45,8 @@ class EvalRequest:
     """Task options on top of the variant's (e.g. ``time_limit``)."""
     privileged: bool = False
     """The policy observes the exact object position instead of the tracker's reports."""
+    gait: dict[str, Any] = field(default_factory=dict)
+    """scripted: parameters of the task's gait over its defaults (fields of its ``Gait`` class)."""
     video: Path | None = None
     """Film the first ``video_trials`` trials into this mp4 (None: no video)."""
     video_trials: int = 1
@@ -72,6 +74,7 @@ def evaluate_request(
             "--action-hz": r.action_hz is not None,
             "--privileged": r.privileged,
             "--data": r.data is not None,
+            "--gait": bool(r.gait),
         }
         refused = [flag for flag, on in given.items() if on]
         if refused:
@@ -91,7 +94,7 @@ def evaluate_request(
             video_size=r.video_size,
         )
     task, options = resolve_task(r.task or "rotate")
-    policy, hz = make_policy(r.policy, task, r.episode, r.data, r.action_hz)
+    policy, hz = make_policy(r.policy, task, r.episode, r.data, r.action_hz, r.gait)
     return evaluate(
         policy,
         task,

@@ -1,7 +1,12 @@
-"""Reading fields of parsed data files (TOML hand files, JSON profiles) with one-line errors that name them."""
+"""Reading fields of parsed data files (TOML hand files, JSON profiles) and ``--option KEY=VALUE`` settings of
+typed configs, with one-line errors that name them."""
 
 from __future__ import annotations
 
+import dataclasses
+import types
+import typing
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -79,3 +84,86 @@ class Fields:
         if not ok or not np.all(np.isfinite(np.asarray(value, dtype=float))):
             raise self._fail(key, f"must be a list of {n} finite numbers")
         return np.asarray(value, dtype=float)
+
+
+def config_options(owner: str, cls: type, options: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``options`` checked against the fields of the dataclass ``cls`` and converted to their declared types (a
+    list for a tuple field, ``3`` for a float one), the one check behind every ``--option KEY=VALUE`` (task options,
+    learner and RL configs, gait parameters). ``owner`` starts each error: "task 'rotate' has no option 'angle'
+    (options: ...)", "bc: option 'epochs' must be a whole number, got 'abc'". A field that is itself a dataclass
+    takes a table, its fields named ``field.sub`` in the errors (``prefix``)."""
+    fields = [f.name for f in dataclasses.fields(cls) if f.init]
+    unknown = sorted(set(options) - set(fields))
+    if unknown:
+        known = ", ".join(prefix + f for f in fields)
+        raise ConfigError(f"{owner} has no option '{prefix}{unknown[0]}' (options: {known})")
+    hints = typing.get_type_hints(cls)
+    return {key: coerce_option(owner, prefix + key, value, hints[key]) for key, value in options.items()}
+
+
+def coerce_option(owner: str, key: str, value: Any, hint: Any) -> Any:
+    """One option's value as the type ``hint`` declares (bool, int, float, str, tuples and lists of them, a union
+    with None, a nested dataclass given as a table); anything else passes as it is."""
+    if dataclasses.is_dataclass(hint) and isinstance(hint, type) and isinstance(value, Mapping):
+        return hint(**config_options(owner, hint, value, f"{key}."))
+    try:
+        return _coerce(value, hint)
+    except _Mismatch as exc:
+        raise ConfigError(f"{owner}: option '{key}' must be {exc}, got {value!r}") from None
+
+
+class _Mismatch(Exception):
+    """What a value should have been (the message's "must be ..." part)."""
+
+
+def _coerce(value: Any, hint: Any) -> Any:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        kinds = [a for a in args if a is not type(None)]
+        for kind in kinds:
+            try:
+                return _coerce(value, kind)
+            except _Mismatch:
+                continue
+        raise _Mismatch(" or ".join(_describe(k) for k in kinds) + (" or null" if type(None) in args else ""))
+    if origin in (tuple, list):
+        if not isinstance(value, list | tuple):
+            raise _Mismatch(_describe(hint))
+        if origin is tuple and args and args[-1] is not Ellipsis and len(value) != len(args):
+            raise _Mismatch(_describe(hint))
+        try:
+            items = [_coerce(x, args[0] if args else Any) for x in value]
+        except _Mismatch:
+            raise _Mismatch(_describe(hint)) from None
+        return tuple(items) if origin is tuple else items
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise _Mismatch("true or false")
+        return value
+    if hint is int:
+        if not (_is_number(value) and float(value).is_integer()):
+            raise _Mismatch("a whole number")
+        return int(value)
+    if hint is float:
+        if not _is_number(value):
+            raise _Mismatch("a number")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise _Mismatch("a string")
+        return value
+    return value
+
+
+def _describe(hint: Any) -> str:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (tuple, list):
+        kind = args[0] if args else Any
+        plural = {int: "whole numbers", float: "numbers", str: "strings", bool: "booleans"}.get(kind, "values")
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            return f"{len(args)} {plural}"
+        return f"a list of {plural}"
+    named = {bool: "true or false", int: "a whole number", float: "a number", str: "a string"}
+    return named.get(hint, hint.__name__ if isinstance(hint, type) else str(hint))

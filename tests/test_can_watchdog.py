@@ -26,6 +26,12 @@ from dime_cli.hand.description import HandDescription, load_hand
 
 DEADLINE = 20.0
 """Seconds any wait may take on a loaded machine before the test gives up."""
+PATIENT_HAND = EmulatorConfig(comm_timeout=2 * DEADLINE)
+"""The emulated hand of every test but the one of its communication timeout (the real hand's 0.5 s without a torque
+frame). A test process can stop for that long: full garbage collections late in the suite took up to 0.64 s
+(measured with a gc callback over the whole suite, 2026-12-24), and in CI the hand then timed out before the fault
+a test injects ("communication timeout" in place of "bus-off"); the watchdog's own clocks count only the time its
+thread is awake, so they do not see such a pause."""
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +90,7 @@ def is_torque(msg: can.Message) -> bool:
 
 class Rig:
     def __init__(self, desc: HandDescription, emulator: EmulatorConfig | None = None, **config: object) -> None:
-        self.hand = EmulatedHand(config=emulator).start()
+        self.hand = EmulatedHand(config=emulator or PATIENT_HAND).start()
         self.tap = Tap(self.hand.channel)
         cfg = CanConfig(interface="tcp", channel=self.hand.channel, connect_timeout=DEADLINE)
         for k, v in config.items():
@@ -209,7 +215,7 @@ def test_silenced_feedback_stops_the_hand_with_the_loop_idle(rig: Callable[..., 
 
 
 def test_the_hands_communication_timeout_bit_stops_the_run(rig: Callable[..., Rig]) -> None:
-    r = rig(loop_timeout=60.0)
+    r = rig(emulator=EmulatorConfig(), loop_timeout=60.0)  # the real hand's 0.5 s
     r.backend.start()
     r.run(0.1)  # then no torque frames: the hand times out (0.5 s), sets status bit 3, the poll sees it
     r.wait_stopped()
@@ -222,13 +228,13 @@ def test_the_hands_communication_timeout_bit_stops_the_run(rig: Callable[..., Ri
 
 @pytest.mark.parametrize(("version", "scale"), [(0x0301, 800.0), (0x0402, 1200.0)])
 def test_known_hardware_versions_pick_their_torque_scale(rig: Callable[..., Rig], version: int, scale: float) -> None:
-    r = rig(emulator=EmulatorConfig(hw_version=version))
+    r = rig(emulator=EmulatorConfig(hw_version=version, comm_timeout=PATIENT_HAND.comm_timeout))
     r.backend.start()
     assert r.backend.pwm_per_nm == scale
 
 
 def test_an_unknown_hardware_version_is_refused(rig: Callable[..., Rig]) -> None:
-    r = rig(emulator=EmulatorConfig(hw_version=0x0502))
+    r = rig(emulator=EmulatorConfig(hw_version=0x0502, comm_timeout=PATIENT_HAND.comm_timeout))
     with pytest.raises(
         ConfigError,
         match=r"^the hand on tcp channel '127\.0\.0\.1:\d+' reports hardware version 0x0502 \(v5\); dime knows the "

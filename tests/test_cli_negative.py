@@ -57,6 +57,7 @@ def _cases(d: Path) -> list[tuple[str, list[str], int, str]]:
     E = "error: "
     ep, none = str(d / "good.mcap"), str(d / "missing.npy")
     src = ["--headless", "--duration", "0.2", "--source"]
+    scripted_rotate, GAIT = ["eval", "--policy", "scripted", "--task", "rotate"], "the rotate gait"
     return [
         # missing, corrupt, truncated, wrong-shape and NaN inputs
         ("teleop-missing", ["teleop", *src, none], 2, E + f"{none}: no such file"),
@@ -159,6 +160,56 @@ def _cases(d: Path) -> list[tuple[str, list[str], int, str]]:
         ("eval-action-hz", ["eval", "--policy", "scripted", "--action-hz", "0"], 2, E + "--action-hz: must be > 0"),
         ("eval-trials", ["eval", "--policy", "scripted", "--trials", "0"], 2, E + "--trials: "),
         ("eval-stream-hz", ["eval", "--policy", "scripted", "--stream-hz", "-1"], 2, E + "--stream-hz: must be >= 0"),
+        # typed config fields: --option (task, learner) and --gait
+        (
+            "eval-gait-kind",
+            [*scripted_rotate, "--gait", "centring=deep"],
+            2,
+            E + GAIT + ": option 'centring' must be a number",
+        ),
+        (
+            "eval-gait-name",
+            [*scripted_rotate, "--gait", "speed=2"],
+            2,
+            E + GAIT + " has no option 'speed' (options: period,",
+        ),
+        (
+            "eval-gait-pair",
+            [*scripted_rotate, "--gait", "centring"],
+            2,
+            E + "--gait: expected KEY=VALUE (e.g. centring=",
+        ),
+        (
+            "eval-gait-hold",
+            ["eval", "--policy", "hold", "--gait", "depth=1"],
+            2,
+            E + "--gait: only the scripted operator",
+        ),
+        ("record-gait", ["record", "--operator", "scripted", "--gait", "period=[1]", "-o", str(d / "g")], 2, E + GAIT),
+        (
+            "record-gait-human",
+            ["record", "--source", "demo", "--gait", "period=1"],
+            2,
+            E + "--gait applies to --operator scripted only",
+        ),
+        (
+            "train-epochs-kind",
+            ["train", "bc", "--option", "epochs=abc", "-o", str(d / "p.npz")],
+            2,
+            E + "bc: option 'epochs' must be a whole number, got 'abc'",
+        ),
+        (
+            "train-inn-weights",
+            ["train", "inn", "--option", "weights=3", "-o", str(d / "p.npz")],
+            2,
+            E + "inn: option 'weights' must be a list of numbers",
+        ),
+        (
+            "train-vinn-byol",
+            ["train", "vinn", "--option", "byol_lr=x", "-o", str(d / "p.npz")],
+            2,
+            E + "vinn: option 'byol_lr' must be a number",
+        ),
         ("sim-fps", ["sim", "--fps", "0"], 2, E + "--fps: must be > 0, got 0"),
         ("sim-width", ["sim", "--width", "-5"], 2, E + "--width: must be > 0"),
         ("replay-speed", ["replay", ep, "--speed", "0"], 2, E + "--speed: must be > 0, got 0"),

@@ -30,6 +30,16 @@ def test_eval_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert data["policy"] == "scripted" and data["trials"] == 1 and len(data["wilson95"]) == 2
 
 
+def test_eval_runs_the_scripted_operator_with_the_gait_it_is_given(capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["eval", "--policy", "scripted", "--task", "spin", "--trials", "1", "--workers", "1", "--json"]
+    times = []
+    for gait in ([], ["--gait", "push_step_deg=30"]):  # shorter strokes (default 40 degrees): a different spin
+        assert main([*args, *gait]) == 0
+        (trial,) = json.loads(capsys.readouterr().out)["episodes"]
+        times.append(trial["time"])
+    assert times[0] != times[1], times
+
+
 def test_eval_takes_task_options(capsys: pytest.CaptureFixture[str]) -> None:
     args = ["eval", "--policy", "hold", "--task", "spin", "--trials", "2", "--workers", "1", "--json"]
     assert main([*args, "--option", "time_limit=0.5"]) == 0
@@ -126,6 +136,8 @@ def test_record_scripted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
                 "0",
                 "--after-success",
                 "0.4",
+                "--gait",
+                "curl=0.8",  # its default: the episode is the same, and its metadata names the gait it ran
                 "--out",
                 str(tmp_path),
             ]
@@ -136,6 +148,7 @@ def test_record_scripted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     (path,) = tmp_path.glob("flip-*.mcap")
     ep = Episode(path)
     assert ep.success and ep.meta["operator"] == "scripted" and ep.counts.get(S.TF, 0) == 0
+    assert json.loads(ep.meta["gait"]) == {"curl": 0.8}
     # success_time_s is rounded to the ms, so it may lie up to half a ms above the true time
     assert float(ep.outcome["duration_s"]) >= float(ep.outcome["success_time_s"]) + 0.4 - 5e-4 - 1e-9
     assert main(["record", "--task", "flip", "--source", "demo", "--tf-hz", "5", "--out", str(tmp_path)]) == 2

@@ -123,8 +123,15 @@ def test_scripted_policy_file_and_errors(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"^unknown gait 'juggle' \(gaits: flip, spin, rotate\)$"):
         ScriptedPolicy("juggle")
     assert gait_defaults("rotate")["period"] == 1.6
-    with pytest.raises(ConfigError, match="SpinGait has no parameter 'period'"):
-        ScriptedPolicy("spin", 30.0, {"period": 2.0}).act(_spin_observation(0.0))
+    # Checked when the policy is made (not at its first action, in a worker process), against the gait's fields.
+    with pytest.raises(ConfigError, match=r"^the spin gait has no option 'period' \(options: "):
+        ScriptedPolicy("spin", 30.0, {"period": 2.0})
+    with pytest.raises(ConfigError, match=r"^the rotate gait: option 'thumb_offset_odd' must be a number or null, "):
+        ScriptedPolicy("rotate", 30.0, {"thumb_offset_odd": "wide"})
+    assert ScriptedPolicy("rotate", 30.0, {"direction": -1.0, "thumb_offset_odd": None}).params == {
+        "direction": -1,
+        "thumb_offset_odd": None,
+    }
 
 
 @pytest.mark.parametrize(("turned_deg", "final"), [(0.0, False), (90.0, True)])

@@ -101,6 +101,15 @@ def test_rl_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert "not a run folder" in capsys.readouterr().err
     assert main(["eval", "--policy", str(tmp_path / "none.npz"), "--trials", "2"]) == 2
     assert "none.npz: no such policy file" in capsys.readouterr().err
+    for method, option, message in [
+        ("dapg", "lambda1=fast", "dapg: option 'lambda1' must be a number, got 'fast'"),
+        ("bcrl", "hidden=64", "bcrl: option 'hidden' must be a list of whole numbers, got 64"),
+        ("ppo", "lr=0.1", "ppo has no option 'lr' (options: n_envs,"),
+    ]:
+        run = tmp_path / f"bad_{method}"
+        assert main(["train", method, *TINY, "--option", option, "--steps", "3", "--out", str(run)]) == 2
+        assert message in capsys.readouterr().err
+        assert not run.exists()  # refused before the run folder is made
 
 
 def test_bench_rl_quick(tmp_path: Path) -> None:

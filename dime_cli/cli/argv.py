@@ -38,7 +38,7 @@ def parse_size(text: str, option: str = "--view-size") -> tuple[int, int]:
     return w, h
 
 
-def parse_options(pairs: list[str], example: str = "target_angle_deg=180") -> dict[str, Any]:
+def parse_options(pairs: list[str], example: str = "target_angle_deg=180", option: str = "--option") -> dict[str, Any]:
     """Repeated ``--option KEY=VALUE`` strings -> a dict, in every command that takes them (task options, learner
     fields). A value is read as JSON (``true``, ``null``, ``3``, ``[1, 2]``), else as a Python literal (``True``,
     ``(1, 2)``), else kept as the string itself (``estimator=lwr``); whoever takes the options checks their kinds."""
@@ -47,7 +47,7 @@ def parse_options(pairs: list[str], example: str = "target_angle_deg=180") -> di
         key, sep, text = pair.partition("=")
         key, text = key.strip(), text.strip()
         if not sep or not key:
-            raise DimeError(f"--option: expected KEY=VALUE (e.g. {example}), got '{pair}'")
+            raise DimeError(f"{option}: expected KEY=VALUE (e.g. {example}), got '{pair}'")
         try:
             out[key] = json.loads(text)
         except json.JSONDecodeError:

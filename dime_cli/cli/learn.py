@@ -137,7 +137,7 @@ def train(
         )
         return
     from dime_cli.learn.dataset import load_demonstrations
-    from dime_cli.learn.train import LEARNERS, train_policy
+    from dime_cli.learn.train import LEARNERS, planned_epochs, train_policy
 
     if method not in LEARNERS:
         raise LEARNERS.unknown(method, RL_METHODS)
@@ -152,9 +152,7 @@ def train(
         opts["preset"] = preset
     if epochs is not None:
         opts["byol_epochs" if method == "vinn" else "epochs"] = epochs
-    total = 1
-    if method in ("bc", "vbc", "vinn"):
-        total = int(opts.get("byol_epochs" if method == "vinn" else "epochs", 0) or 0) or _default_epochs(method, opts)
+    total = planned_epochs(method, opts)
     with _progress() as bar:
         job = bar.add_task(
             f"train {method} on {plural(demo.n_episodes, 'demo')} ({plural(len(demo.states), 'transition')})",
@@ -167,17 +165,6 @@ def train(
         bar.update(job, completed=total)
     policy.save(out)
     console.print(f"wrote the {method} policy for task '{demo.task}' to {out}")
-
-
-def _default_epochs(method: str, opts: dict[str, object]) -> int:
-    if method == "vinn":
-        from dime_cli.learn.byol import BYOLConfig
-
-        return BYOLConfig().epochs
-    from dime_cli.learn.bc import PRESETS, BCConfig
-
-    preset = PRESETS.get(str(opts.get("preset", "paper")), {})
-    return int(preset.get("epochs", 30 if method == "vbc" else BCConfig().epochs))  # type: ignore[call-overload]
 
 
 def _note_kept(result: EvalResult, trials: int, video: Path | None) -> None:
@@ -220,6 +207,7 @@ def eval_(
         help="Task option KEY=VALUE, repeatable (e.g. --option time_limit=60); see dime sim --task T --info. "
         "Not for RL policies, which run in the environment they were trained in.",
     ),
+    gait: list[str] = o.GAIT,
     privileged: bool = PRIVILEGED,
     workers: int | None = WORKERS,
     ray_address: str | None = RAY_ADDRESS,
@@ -246,6 +234,7 @@ def eval_(
         stream_hz=stream_hz,
         task_options=parse_options(option, "time_limit=60"),
         privileged=privileged,
+        gait=parse_options(gait, "centring=0.5", "--gait"),
         video=video,
         video_trials=video_trials,
         video_size=parse_size(view_size),

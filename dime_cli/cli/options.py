@@ -116,6 +116,12 @@ FOXGLOVE_HOST = typer.Option(
     help="Address the --foxglove server binds to (0.0.0.0: every interface; anyone who can reach it sees the run).",
 )
 SEED = typer.Option(0, "--seed", help="Seed of the task's randomized reset.")
+GAIT = typer.Option(
+    [],
+    "--gait",
+    help="scripted: a parameter of the task's gait, KEY=VALUE (repeatable, e.g. --gait centring=0.5); the fields "
+    "and defaults are in docs/learning.md.",
+)
 DURATION = typer.Option(None, "--duration", help="Stop after this many seconds of source time.")
 REALTIME = typer.Option(
     None,

@@ -9,6 +9,7 @@ import typer
 
 from dime_cli.cli import app
 from dime_cli.cli import options as o
+from dime_cli.cli.argv import parse_options
 from dime_cli.errors import DimeError
 
 if TYPE_CHECKING:
@@ -68,6 +69,7 @@ def record(
         "--successes-only",
         help="Scripted operator: discard failed episodes and go on with new seeds until --count successes.",
     ),
+    gait: list[str] = o.GAIT,
     video: Path | None = typer.Option(
         None,
         "--side-by-side",
@@ -140,6 +142,7 @@ def record(
         "--flush-interval": ("flush_interval", flush_interval),
         "--after-success": ("after_success_s", after_success),
         "--successes-only": ("successes_only", successes_only or None),
+        "--gait": ("gait", parse_options(gait, "centring=0.5", "--gait") or None),
     }
     if operator == "scripted":
         if video is not None:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from dime_cli.errors import ConfigError
+from dime_cli.fields import config_options
 from dime_cli.learn.dataset import Demonstrations
 from dime_cli.learn.nets import (
     ConvEncoder,
@@ -301,20 +302,20 @@ class VisualBCPolicy(_ChunkedPolicy):
         return policy
 
 
-def _config(options: dict[str, Any], defaults: dict[str, Any]) -> BCConfig:
+def _config(method: str, options: dict[str, Any], defaults: dict[str, Any]) -> BCConfig:
     preset = options.pop("preset", "paper")
     if preset not in PRESETS:
         raise ConfigError(f"bc preset: expected one of {', '.join(PRESETS)}, got '{preset}'")
-    return BCConfig(**{**defaults, **PRESETS[preset], **options})
+    return BCConfig(**config_options(method, BCConfig, {**defaults, **PRESETS[preset], **options}))
 
 
 @LEARNERS.register("bc")
 def train_bc(demos: Demonstrations, options: dict[str, Any], progress: Progress | None = None) -> BCPolicy:
     """BC on the states (``options``: BCConfig fields and ``preset``)."""
-    return BCPolicy.train(demos, _config(options, {}), progress)
+    return BCPolicy.train(demos, _config("bc", options, {}), progress)
 
 
 @LEARNERS.register("vbc")
 def train_vbc(demos: Demonstrations, options: dict[str, Any], progress: Progress | None = None) -> VisualBCPolicy:
     """Visual BC on the robot images (``options``: BCConfig fields and ``preset``; 30 epochs by default)."""
-    return VisualBCPolicy.train(demos, _config(options, {"epochs": 30}), progress)
+    return VisualBCPolicy.train(demos, _config("vbc", options, {"epochs": 30}), progress)

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from dime_cli import interrupts
-from dime_cli.errors import DimeError
+from dime_cli.errors import ConfigError, DimeError
 from dime_cli.learn.policy import Policy
 from dime_cli.learn.rollout import SimConfig, TaskSim
 from dime_cli.learn.runner import RolloutJob, RolloutResult, Runner, SerialRunner, TrialResult, run_episode
@@ -103,17 +103,25 @@ def policy_image_size(policy: Policy) -> int:
 
 
 def make_policy(
-    spec: str, task: str, episode: int = 0, data: Path | None = None, action_hz: float | None = None
+    spec: str,
+    task: str,
+    episode: int = 0,
+    data: Path | None = None,
+    action_hz: float | None = None,
+    gait: dict[str, Any] | None = None,
 ) -> tuple[Policy, float]:
     """The policy ``dime eval --policy SPEC`` names (a file, a baseline or ``scripted``) and the rate it acts at
-    (``action_hz``, default 5 Hz as recorded, 30 Hz for the scripted operator)."""
+    (``action_hz``, default 5 Hz as recorded, 30 Hz for the scripted operator). ``gait``: parameters of the scripted
+    operator's gait (only with ``scripted``)."""
     from dime_cli.learn.baselines import BASELINES, baseline_policy
     from dime_cli.learn.policy import load_policy
     from dime_cli.learn.scripted import ScriptedPolicy
 
     hz = action_hz or (30.0 if spec == "scripted" else 5.0)
     if spec == "scripted":
-        return ScriptedPolicy(task, hz), hz
+        return ScriptedPolicy(task, hz, gait), hz
+    if gait:
+        raise ConfigError(f"--gait: only the scripted operator has a gait, not --policy {spec}")
     if spec in BASELINES:
         return baseline_policy(spec, task, data, episode), hz
     return load_policy(Path(spec)), hz

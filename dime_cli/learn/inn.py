@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from dime_cli.errors import ConfigError, DimeError
+from dime_cli.fields import config_options
 from dime_cli.learn.dataset import Demonstrations
 from dime_cli.learn.knn_index import AUTO_THRESHOLD, NeighbourIndex, build_index
 from dime_cli.learn.policy import ACTION_DIM, POLICIES, STATE_DIM, Observation, Policy, read_npz, save_npz
@@ -160,4 +161,4 @@ class INNPolicy(Policy):
 @LEARNERS.register("inn")
 def train_inn(demos: Demonstrations, options: dict[str, Any], progress: Progress | None = None) -> INNPolicy:
     """INN needs no training: it indexes the demonstrations' states (``options``: INNConfig fields)."""
-    return INNPolicy(demos.task, demos.states, demos.actions, INNConfig(**options))
+    return INNPolicy(demos.task, demos.states, demos.actions, INNConfig(**config_options("inn", INNConfig, options)))

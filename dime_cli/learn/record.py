@@ -9,8 +9,9 @@ the 2 cm filter itself.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ from dime_cli import interrupts
 from dime_cli.episodes.recorder import EpisodeMeta, EpisodeSummary, encode_jpeg, episode_path
 from dime_cli.episodes.writer import EpisodeWriter, WriterConfig
 from dime_cli.learn.rollout import SimConfig, TaskSim
-from dime_cli.learn.scripted import ScriptedPolicy
+from dime_cli.learn.scripted import ScriptedPolicy, gait_params
 from dime_cli.outputs import output_folder
 from dime_cli.rates import CONTROL_HZ, TARGET_HZ, TRANSITION_HZ, steps_per
 
@@ -60,6 +61,10 @@ class ScriptedRecordConfig:
     "stay" forever. Spin needs it: its strokes are longer than the last few degrees to the goal."""
     successes_only: bool = False
     """Discard unsuccessful episodes and go on (new seeds) until ``count`` successes (at most 3 x count tries)."""
+    gait: dict[str, Any] = field(default_factory=dict)
+    """Parameters of the task's gait that differ from its defaults (fields of its ``Gait`` class, checked by
+    :func:`~dime_cli.learn.scripted.gait_params`; ``dime record --gait KEY=VALUE``); written to each episode's
+    metadata as ``extra.gait`` (JSON) when given."""
     privileged: bool = False
     """The operator observes, and ``/object/pose`` logs, the object's exact position instead of the tracker's
     report (an ablation; the determinism test compares a replay's object with it)."""
@@ -80,6 +85,7 @@ def record_scripted(
 ) -> list[EpisodeSummary]:
     """Record ``count`` scripted episodes of ``task`` (seeds seed, seed+1, ...) into ``out``; returns summaries."""
     config = config or ScriptedRecordConfig()
+    gait_params(task, config.gait)  # bad parameters fail before the folder is made
     out = output_folder(out)
     sim = TaskSim(task, options, SimConfig(action_hz=config.rate_hz, privileged=config.privileged))
     summaries: list[EpisodeSummary] = []
@@ -120,12 +126,13 @@ def _record_one(sim: TaskSim, seed: int, out: Path, config: ScriptedRecordConfig
         source=f"scripted:{sim.task_name}",
         retargeter="scripted",
         clock_origin=origin,
+        extra={"gait": json.dumps(config.gait, sort_keys=True)} if config.gait else {},
     )
     writing = WriterConfig(
         tf_hz=config.tf_hz, flush_interval=config.flush_interval, fsync_interval=2 * config.flush_interval
     )
     writer = EpisodeWriter(episode_path(out, sim.task_name), meta, writing)
-    policy = ScriptedPolicy(sim.task_name, config.rate_hz)
+    policy = ScriptedPolicy(sim.task_name, config.rate_hz, config.gait)
     every = steps_per(config.joint_state_hz)
     count = [0]
 

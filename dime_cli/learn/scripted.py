@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from dime_cli.errors import ConfigError
+from dime_cli.fields import config_options
 from dime_cli.learn.policy import POLICIES, Observation, Policy, read_npz, save_npz
 from dime_cli.registry import Registry
 
@@ -47,10 +47,7 @@ class Gait(ABC):
     def __init__(self, home: np.ndarray, object_position: np.ndarray, **params: Any) -> None:
         self.home = home.copy()
         self.anchor = object_position.copy()
-        fields = getattr(self, "__dataclass_fields__", {})
-        for name, value in params.items():
-            if name not in fields:
-                raise ConfigError(f"{type(self).__name__} has no parameter '{name}' (have: {', '.join(fields)})")
+        for name, value in config_options(type(self).__name__, type(self), params).items():
             setattr(self, name, value)
 
     @abstractmethod
@@ -343,8 +340,7 @@ class ScriptedPolicy(Policy):
     kind = "scripted"
 
     def __init__(self, task: str, rate_hz: float = 30.0, params: dict[str, Any] | None = None) -> None:
-        GAITS.get(task)  # a task without a scripted operator: one line naming the ones there are
-        self.task, self.rate_hz, self.params = task, float(rate_hz), dict(params or {})
+        self.task, self.rate_hz, self.params = task, float(rate_hz), gait_params(task, params or {})
         self.reset()
 
     def reset(self) -> None:
@@ -370,6 +366,13 @@ class ScriptedPolicy(Policy):
         """Read a file written by :meth:`save`."""
         meta, _ = read_npz(path, cls.kind)
         return cls(meta["task"], meta["config"]["rate_hz"], meta["config"]["params"])
+
+
+def gait_params(task: str, params: dict[str, Any]) -> dict[str, Any]:
+    """``params`` checked against the fields of the task's gait and converted to their types (``dime eval --policy
+    scripted --gait KEY=VALUE``, ``dime record --operator scripted --gait KEY=VALUE``); a task without a scripted
+    operator, an unknown field or a value of the wrong kind is a ConfigError."""
+    return config_options(f"the {task} gait", GAITS.get(task), params)
 
 
 def gait_defaults(task: str) -> dict[str, Any]:

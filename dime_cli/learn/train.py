@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from dime_cli.errors import ConfigError
+from dime_cli.fields import coerce_option
 from dime_cli.learn.dataset import Demonstrations
 from dime_cli.learn.policy import Policy
 from dime_cli.registry import Registry
@@ -35,8 +35,23 @@ def train_policy(
     """
     options = dict(options or {})
     demos = demos.shifted(int(options.pop("action_shift", ACTION_SHIFT)))
-    learner = LEARNERS.get(method)
-    try:
-        return learner(demos, options, progress)
-    except TypeError as exc:  # an unknown option name
-        raise ConfigError(f"{method}: bad option ({exc})") from None
+    return LEARNERS.get(method)(demos, options, progress)
+
+
+def planned_epochs(method: str, options: dict[str, Any]) -> int:
+    """How many epochs ``train_policy(method, ..., options)`` runs (BC and VBC: ``epochs`` or their preset's; VINN:
+    BYOL's ``byol_epochs``; 1 for INN, which only indexes): the total of a progress bar. A value of the wrong kind
+    is the learner's own one-line error."""
+    if method not in ("bc", "vbc", "vinn"):
+        return 1
+    key = "byol_epochs" if method == "vinn" else "epochs"
+    if key in options:
+        return int(coerce_option(method, key, options[key], int))
+    if method == "vinn":
+        from dime_cli.learn.byol import BYOLConfig
+
+        return BYOLConfig().epochs
+    from dime_cli.learn.bc import PRESETS, BCConfig
+
+    preset = PRESETS.get(str(options.get("preset", "paper")), {})
+    return int(preset.get("epochs", 30 if method == "vbc" else BCConfig().epochs))

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from dime_cli.errors import ConfigError
+from dime_cli.fields import config_options
 from dime_cli.learn.byol import BYOLConfig, embed, train_byol
 from dime_cli.learn.dataset import Demonstrations
 from dime_cli.learn.knn_index import BruteForceIndex
@@ -145,4 +146,6 @@ def _nn_scale(emb: np.ndarray) -> float:
 def train_vinn(demos: Demonstrations, options: dict[str, Any], progress: Progress | None = None) -> VINNPolicy:
     """BYOL on the images, then the embedding index (``options``: VINNConfig fields, BYOL's as ``byol_KEY``)."""
     byol = {k[5:]: options.pop(k) for k in list(options) if k.startswith("byol_")}
-    return VINNPolicy.train(demos, VINNConfig(**options, byol=BYOLConfig(**byol)), progress)
+    config = VINNConfig(**config_options("vinn", VINNConfig, options))
+    config.byol = BYOLConfig(**config_options("vinn", BYOLConfig, byol, prefix="byol_"))
+    return VINNPolicy.train(demos, config, progress)

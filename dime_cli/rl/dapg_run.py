@@ -7,7 +7,6 @@ from typing import Any
 
 import numpy as np
 
-from dime_cli.errors import ConfigError
 from dime_cli.learn.nets import torch
 from dime_cli.learn.runner import make_runner
 from dime_cli.rl.dapg import DAPGConfig, ValueBaseline, behaviour_clone, dapg_update
@@ -15,9 +14,11 @@ from dime_cli.rl.demos import bundled_demos, load_joint_demos
 from dime_cli.rl.env import ACTION_DIM, episode_seed
 from dime_cli.rl.gaussian import GaussianMLP, save_policy
 from dime_cli.rl.run import (
+    ALGO_CONFIGS,
     TRAINERS,
     Progress,
     RunConfig,
+    algo_config,
     evaluate_arrays,
     load_checkpoint,
     open_log,
@@ -28,13 +29,13 @@ from dime_cli.rl.run import (
 )
 from dime_cli.rl.sampler import sample
 
+ALGO_CONFIGS.register("npg")(DAPGConfig)
+ALGO_CONFIGS.register("dapg")(DAPGConfig)
+
 
 def dapg_config(config: RunConfig) -> DAPGConfig:
     """The DAPGConfig of a run (``npg``: lambda0 = 0, no BC start)."""
-    try:
-        algo = DAPGConfig(**config.algo)
-    except TypeError as exc:
-        raise ConfigError(f"{config.method}: bad option ({exc})") from None
+    algo: DAPGConfig = algo_config(config)
     if config.method == "npg":
         algo.lambda0 = 0.0
     return algo

@@ -24,9 +24,11 @@ from dime_cli.learn.nets import torch
 from dime_cli.learn.runner import make_runner
 from dime_cli.rl.env import JointTargetEnv, RLEnvConfig
 from dime_cli.rl.run import (
+    ALGO_CONFIGS,
     TRAINERS,
     Progress,
     RunConfig,
+    algo_config,
     evaluate_arrays,
     load_checkpoint,
     open_log,
@@ -37,6 +39,8 @@ from dime_cli.rl.run import (
 )
 
 
+@ALGO_CONFIGS.register("bcrl")
+@ALGO_CONFIGS.register("ppo")
 @dataclass
 class PPOConfig:
     """PPO / BCRL settings; PPO's are Stable-Baselines3's defaults unless said otherwise."""
@@ -166,10 +170,7 @@ def train_ppo_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pro
 
     if config.ray_address is not None:
         raise DimeError("--ray-address: PPO and BCRL sample with Stable-Baselines3's vector envs; use --workers")
-    try:
-        algo = PPOConfig(**config.algo)
-    except TypeError as exc:
-        raise ConfigError(f"{config.method}: bad option ({exc})") from None
+    algo: PPOConfig = algo_config(config)
     env_cfg = config.env
     horizon = env_cfg.steps
     n_steps = algo.episodes_per_env * horizon

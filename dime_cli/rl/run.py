@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from dime_cli.errors import ConfigError, DimeError
+from dime_cli.fields import config_options
 from dime_cli.learn.runner import Runner
 from dime_cli.registry import Registry
 from dime_cli.rl.env import RLEnvConfig, stored_env
@@ -32,6 +33,9 @@ from dime_cli.tasks import resolve_task
 TRAINERS: Registry[Callable[..., Path]] = Registry("RL method", ("dime_cli.rl.dapg_run", "dime_cli.rl.ppo"))
 """Method name -> the function that trains one seed: (config, seed, folder, resume, progress) -> policy file;
 each registers itself beside its implementation."""
+ALGO_CONFIGS: Registry[type] = Registry("RL method", ("dime_cli.rl.dapg_run", "dime_cli.rl.ppo"))
+"""Method name -> the dataclass its ``--option`` fields belong to (PPOConfig, DAPGConfig), registered beside the
+trainer."""
 CSV_FIELDS = [
     "iteration",
     "env_steps",
@@ -254,6 +258,13 @@ def run_config(
     )
 
 
+def algo_config(config: RunConfig) -> Any:
+    """The method's config (PPOConfig or DAPGConfig) from the run's ``algo`` fields, each checked against the
+    field's type (one line naming a bad one)."""
+    cls = ALGO_CONFIGS.get(config.method)
+    return cls(**config_options(config.method, cls, config.algo))
+
+
 def _differences(old: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
     """'field (the run's: A, given: B)' for each field that differs; the environment's by its own fields."""
     out = []
@@ -291,6 +302,7 @@ def train_run(config: RunConfig, out: Path, resume: bool = False, progress: Prog
 
     torch.set_num_threads(1)  # the samplers own the cores; small networks gain nothing from threads
     out = Path(out)
+    algo_config(config)  # a bad --option fails before the run folder is made
     prepare_run(out, config, resume)
     policies = []
     for seed in config.seeds:
