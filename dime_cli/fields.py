@@ -167,3 +167,26 @@ def _describe(hint: Any) -> str:
         return f"a list of {plural}"
     named = {bool: "true or false", int: "a whole number", float: "a number", str: "a string"}
     return named.get(hint, hint.__name__ if isinstance(hint, type) else str(hint))
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """Field name -> the docstring written under it, for a dataclass and its dataclass bases (``dime sim --info``
+    and the docs read them, so a field is documented once, in its code)."""
+    import ast
+    import inspect
+    import textwrap
+
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        try:
+            tree = ast.parse(textwrap.dedent(inspect.getsource(klass)))
+        except (OSError, TypeError):
+            continue
+        body = tree.body[0].body  # type: ignore[attr-defined]
+        for node, after in zip(body, body[1:], strict=False):
+            if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+                if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant):
+                    docs[node.target.id] = " ".join(str(after.value.value).split())
+    return docs

@@ -32,6 +32,15 @@ def test_info_describes_the_scene(task: str, capsys) -> None:
     ):
         assert expected in out, expected
     assert ("knob_hinge (hinge)" in out) if task == "spin" else (f"{body}_free (free)" in out)
+    # the scripted operator's gait, every field with its default and the docstring under it in the code
+    from dime_cli.learn.scripted import gait_fields
+
+    assert "--gait KEY=VALUE" in out
+    fields = gait_fields(task)
+    assert fields and all(doc for _, doc in fields.values())
+    rows = {line.split("\t")[0]: line.split("\t")[1:] for line in out.splitlines() if "\t" in line}
+    for name, (default, _) in fields.items():
+        assert rows.get(name, [None])[0] == str(default), name
 
 
 def test_info_shows_options_given_on_the_command_line(capsys) -> None:

@@ -119,8 +119,8 @@ SEED = typer.Option(0, "--seed", help="Seed of the task's randomized reset.")
 GAIT = typer.Option(
     [],
     "--gait",
-    help="scripted: a parameter of the task's gait, KEY=VALUE (repeatable, e.g. --gait centring=0.5); the fields "
-    "and defaults are in docs/learning.md.",
+    help="scripted: a parameter of the task's gait, KEY=VALUE (repeatable, e.g. --gait centring=0.5); its fields "
+    "and defaults: dime sim --task T --info.",
 )
 DURATION = typer.Option(None, "--duration", help="Stop after this many seconds of source time.")
 REALTIME = typer.Option(

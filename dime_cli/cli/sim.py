@@ -39,7 +39,11 @@ def sim(
     option: list[str] = typer.Option(
         [], "--option", help="Task option KEY=VALUE, repeatable (e.g. --option target_angle_deg=240); see --info."
     ),
-    info: bool = typer.Option(False, "--info", help="Describe the scene (bodies, joints, object, rules) and exit."),
+    info: bool = typer.Option(
+        False,
+        "--info",
+        help="Describe the scene (bodies, joints, object, rules, task options, the scripted operator's gait) and exit.",
+    ),
 ) -> None:
     """Run a task scene with the hand holding its posture, in MuJoCo's viewer or headless."""
     from dime_cli.loop.sim import run_sim
@@ -99,6 +103,17 @@ def _show_info(info: dict[str, Any]) -> None:
     for name, (value, doc) in info["options"].items():
         options.add_row(name, str(value), doc)
     console.print(options)
+    from dime_cli.learn.scripted import GAITS, gait_fields
+
+    if info["task"] in GAITS:
+        gait = Table(
+            title="the scripted operator's gait (--gait KEY=VALUE in dime eval --policy scripted, dime record)"
+        )
+        for col in ("field", "default", "meaning"):
+            gait.add_column(col)
+        for name, (value, doc) in gait_fields(info["task"]).items():
+            gait.add_row(name, str(value), doc)
+        console.print(gait)
 
 
 def _show_result(result: Any, hand: str) -> None:

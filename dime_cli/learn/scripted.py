@@ -23,6 +23,7 @@ MCAP episodes as a human, labelled ``operator=scripted``; :class:`ScriptedPolicy
 from __future__ import annotations
 
 import cmath
+import dataclasses
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -31,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from dime_cli.fields import config_options
+from dime_cli.fields import config_options, field_docs
 from dime_cli.learn.policy import POLICIES, Observation, Policy, read_npz, save_npz
 from dime_cli.registry import Registry
 
@@ -378,4 +379,10 @@ def gait_params(task: str, params: dict[str, Any]) -> dict[str, Any]:
 def gait_defaults(task: str) -> dict[str, Any]:
     """The default parameters of a task's gait (for the docs and ``--help``)."""
     cls = GAITS.get(task)
-    return {name: getattr(cls, name) for name in cls.__dataclass_fields__}
+    return {f.name: f.default for f in dataclasses.fields(cls)}
+
+
+def gait_fields(task: str) -> dict[str, tuple[Any, str]]:
+    """Each parameter of a task's gait -> (default, meaning), as ``dime sim --task T --info`` lists them."""
+    docs = field_docs(GAITS.get(task))
+    return {name: (value, docs.get(name, "")) for name, value in gait_defaults(task).items()}

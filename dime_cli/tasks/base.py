@@ -409,27 +409,5 @@ def lower_onto_hand(
     data.qpos[qpos.start + 2] = hi + gap
 
 
-def task_field_docs(config_type: type[TaskConfig]) -> dict[str, str]:
-    """Field name -> docstring of a config dataclass (for ``--info`` and the docs)."""
-    import ast
-    import inspect
-    import textwrap
-
-    docs: dict[str, str] = {}
-    for cls in reversed(config_type.__mro__):
-        if cls is object or not hasattr(cls, "__dataclass_fields__"):
-            continue
-        try:
-            tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-        except (OSError, TypeError):
-            continue
-        body = tree.body[0].body  # type: ignore[attr-defined]
-        for node, after in zip(body, body[1:], strict=False):
-            if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-                if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant):
-                    docs[node.target.id] = " ".join(str(after.value.value).split())
-    return docs
-
-
 TASKS: Registry[type[Task]] = Registry("task")
 """Registered tasks by name; each task module registers its class (``@TASKS.register("flip")``)."""

@@ -12,8 +12,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from dime_cli.fields import field_docs
 from dime_cli.hand.description import HandDescription
-from dime_cli.tasks.base import PALM_CENTRE_SITE, Task, task_field_docs
+from dime_cli.tasks.base import PALM_CENTRE_SITE, Task
 
 
 def scene_info(task: Task, desc: HandDescription, seed: int | None = 0) -> dict[str, Any]:
@@ -27,7 +28,7 @@ def scene_info(task: Task, desc: HandDescription, seed: int | None = 0) -> dict[
         (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j), joint_types[int(model.jnt_type[j])])
         for j in range(model.njnt)
     ]
-    docs = task_field_docs(type(task.config))
+    docs = field_docs(type(task.config))
     options = {f.name: (getattr(task.config, f.name), docs.get(f.name, "")) for f in dataclasses.fields(task.config)}
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, PALM_CENTRE_SITE)
     return {
