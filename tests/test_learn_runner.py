@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -75,6 +78,27 @@ class _DiesInAWorker(ScriptedPolicy):
         return super().act(observation)
 
 
+def _within(seconds: float, call: Callable[[], Any]) -> Any:
+    """``call()``'s result or exception; a test failure (not a hung suite) when it takes longer than ``seconds``
+    (the thread is left behind: it is a daemon)."""
+    box: dict[str, Any] = {}
+
+    def run() -> None:
+        try:
+            box["value"] = call()
+        except BaseException as exc:  # re-raised in the test's thread
+            box["error"] = exc
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(seconds)
+    if thread.is_alive():
+        pytest.fail(f"still running after {seconds:g} s: the runner waits for a dead worker")
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
+
+
 def test_a_worker_that_dies_stops_the_batch_with_one_line_and_the_pool_recovers() -> None:
     """multiprocessing.Pool replaces a dead worker and waits for its episode forever; the runner says so instead."""
     jobs = _jobs([31, 32, 33])
@@ -82,9 +106,9 @@ def test_a_worker_that_dies_stops_the_batch_with_one_line_and_the_pool_recovers(
     with ProcessRunner(2) as runner:
         start = time.monotonic()
         with pytest.raises(DimeError, match=r"rollout worker process died .* 0 of 3 episodes had finished") as err:
-            runner.run(_DiesInAWorker(os.getpid()), jobs)
+            _within(60.0, lambda: runner.run(_DiesInAWorker(os.getpid()), jobs))  # fails, not hangs, if it waits
         assert "\n" not in str(err.value) and time.monotonic() - start < 60
-        again = runner.run(_policy(), jobs[:2])  # a new pool serves the next batch
+        again = _within(60.0, lambda: runner.run(_policy(), jobs[:2]))  # a new pool serves the next batch
     _same(SerialRunner().run(_policy(), jobs[:2]), again)
 
 
