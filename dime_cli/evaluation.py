@@ -17,6 +17,7 @@ from dime_cli.errors import DimeError
 from dime_cli.learn.evaluate import VIDEO_SIZE, EvalResult, evaluate, make_policy
 from dime_cli.learn.policy import read_npz
 from dime_cli.learn.runner import Runner, TrialResult
+from dime_cli.learn.scripted import gait_params
 from dime_cli.rl import KIND as RL_KIND
 from dime_cli.tasks import resolve_task
 
@@ -82,7 +83,7 @@ def evaluate_request(
             raise DimeError(f"{refused[0]}: {r.policy} is an RL policy, {trained}")
         from dime_cli.rl.evaluate import evaluate_rl
 
-        return evaluate_rl(
+        result = evaluate_rl(
             r.policy,
             r.task,
             r.trials,
@@ -93,9 +94,11 @@ def evaluate_request(
             video_trials=r.video_trials,
             video_size=r.video_size,
         )
+        result.settings = {"policy": r.policy, **result.settings}
+        return result
     task, options = resolve_task(r.task or "rotate")
     policy, hz = make_policy(r.policy, task, r.episode, r.data, r.action_hz, r.gait)
-    return evaluate(
+    result = evaluate(
         policy,
         task,
         r.trials,
@@ -110,3 +113,10 @@ def evaluate_request(
         runner=runner,
         video_size=r.video_size,
     )
+    extra: dict[str, Any] = {"episode": r.episode} if r.policy == "replay" else {}
+    if r.data is not None:
+        extra["data"] = str(r.data)
+    if r.gait:
+        extra["gait"] = gait_params(task, r.gait)  # as the gait took them (30 -> 30.0)
+    result.settings = {"policy": r.policy, **result.settings, **extra}
+    return result

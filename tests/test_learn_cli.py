@@ -35,8 +35,10 @@ def test_eval_runs_the_scripted_operator_with_the_gait_it_is_given(capsys: pytes
     times = []
     for gait in ([], ["--gait", "push_step_deg=30"]):  # shorter strokes (default 40 degrees): a different spin
         assert main([*args, *gait]) == 0
-        (trial,) = json.loads(capsys.readouterr().out)["episodes"]
+        result = json.loads(capsys.readouterr().out)
+        (trial,) = result["episodes"]
         times.append(trial["time"])
+        assert result["settings"].get("gait", {}) == ({"push_step_deg": 30.0} if gait else {})  # says how it ran
     assert times[0] != times[1], times
 
 

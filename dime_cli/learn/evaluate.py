@@ -58,6 +58,9 @@ class EvalResult:
     """Ctrl-C ended the evaluation: ``trials`` holds the trials completed before it (the one running is dropped)."""
     also: list[EvalResult] = field(default_factory=list)
     """The same trials judged by each of ``evaluate``'s ``also`` goals (their own task options), in their order."""
+    settings: dict[str, Any] = field(default_factory=dict)
+    """How the trials ran, so that a saved result says how to rerun it: the first seed, the action and streaming
+    rates, the observation model; ``dime eval`` adds the policy as named and the gait given."""
 
     @property
     def successes(self) -> int:
@@ -94,6 +97,7 @@ class EvalResult:
             "mean_time_to_success_s": self.mean_time_to_success,
             "episodes": [asdict(t) for t in self.trials],
             "interrupted": self.interrupted,
+            "settings": self.settings,
         }
 
 
@@ -162,8 +166,9 @@ def evaluate(
     )
     sim = TaskSim(task, options, config)
     goals = tuple(dict(g) for g in also)
-    result = EvalResult(task, dict(options or {}), policy.kind)
-    result.also = [EvalResult(task, dict(g), policy.kind) for g in goals]
+    settings = {"seed": seed, "action_hz": action_hz, "stream_hz": stream_hz, "privileged": privileged}
+    result = EvalResult(task, dict(options or {}), policy.kind, settings=settings)
+    result.also = [EvalResult(task, dict(g), policy.kind, settings=settings) for g in goals]
     jobs = [RolloutJob(task, seed + i, dict(options or {}), config, also=goals) for i in range(trials)]
     runs: list[RolloutResult] = []
     interrupted = True

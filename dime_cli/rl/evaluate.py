@@ -63,7 +63,8 @@ def evaluate_rl(
     if arrays is None:  # a baseline, as wide as its environment's observation
         arrays = baseline_arrays(kind, env_cfg.obs_dim)
     jobs = [env_cfg.job(seed + i, seed + i if sampled else None) for i in range(trials)]
-    result = EvalResult(env_cfg.task, dict(env_cfg.task_options), kind)
+    settings = {"seed": seed, "action_hz": env_cfg.action_hz, "horizon_s": env_cfg.horizon, "turn": env_cfg.turn}
+    result = EvalResult(env_cfg.task, dict(env_cfg.task_options), kind, settings=settings)
     pol = GaussianPolicy.in_env(env_cfg, arrays)
     runs, result.interrupted = run_trials(pol, jobs, runner, progress, video, video_trials, video_size)
     result.trials.extend(r.trial for r in runs)
