@@ -357,11 +357,11 @@ class ProcessRunner(Runner):
                         progress(i, out[i])  # type: ignore[arg-type]
         except BrokenProcessPool:
             self._stop()
-            running = sorted(job.seed for job, r in zip(jobs, out, strict=True) if r is None)
+            unfinished = sorted(job.seed for job, r in zip(jobs, out, strict=True) if r is None)
             raise DimeError(
                 f"a rollout worker process died before its episode ended (killed, out of memory, a crash in native "
-                f"code, or a script without an 'if __name__ == \"__main__\":' guard); {len(jobs) - len(running)} of "
-                f"{len(jobs)} episodes had finished, unfinished seeds {running[0]}..{running[-1]}"
+                f"code, or a script without an 'if __name__ == \"__main__\":' guard); {len(jobs) - len(unfinished)} of "
+                f"{len(jobs)} episodes had finished, unfinished seeds {unfinished[0]}..{unfinished[-1]}"
             ) from None
         except BaseException:  # Ctrl-C or a failed job: stop the workers now, not after the queue
             self._stop()
