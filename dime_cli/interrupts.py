@@ -12,20 +12,33 @@ import threading
 from collections.abc import Iterator
 from types import FrameType
 
-_state: dict[str, object] = {"interrupted": False, "saved": []}
+_state: dict[str, object] = {"interrupted": False, "pending": False, "saved": []}
 
 
 def reset() -> None:
     """Forget any earlier interrupt (the start of a command)."""
-    _state["interrupted"] = False
+    _state["interrupted"] = _state["pending"] = False
     _state["saved"] = []
 
 
 def note(saved: str | None = None) -> None:
-    """Record that Ctrl-C ended the work, and optionally what was kept (e.g. ``episodes/x.mcap (interrupted)``)."""
+    """Record that Ctrl-C ended the work, and optionally what was kept (e.g. ``episodes/x.mcap (interrupted)``);
+    the interrupt has been handled, so :func:`check` does not raise it again."""
     _state["interrupted"] = True
+    _state["pending"] = False
     if saved:
         _saved().append(saved)
+
+
+def check() -> None:
+    """Raise the KeyboardInterrupt of a Ctrl-C that nobody has handled yet: long loops (training epochs, RL
+    iterations) call it once per pass. Python ignores an exception raised in a finalizer, so a Ctrl-C that arrives
+    while a ``__del__`` or a weakref callback runs loses its KeyboardInterrupt ("Exception ignored in ...") and the
+    work would go on; the flag the handler set is not lost (a ``dime train`` under a loaded suite kept training after
+    Ctrl-C, 2026-12-24)."""
+    if _state["pending"]:
+        _state["pending"] = False
+        raise KeyboardInterrupt
 
 
 def interrupted() -> bool:
@@ -46,7 +59,7 @@ def summary() -> str:
 
 
 def _on_sigint(signum: int, frame: FrameType | None) -> None:
-    _state["interrupted"] = True
+    _state["interrupted"] = _state["pending"] = True
     raise KeyboardInterrupt
 
 

@@ -341,7 +341,11 @@ def test_ctrl_c_in_eval_and_train_exits_130(tmp_path):
         proc = _dime(*args)
         time.sleep(4)
         proc.send_signal(signal.SIGINT)
-        _, stderr = proc.communicate(timeout=60)
+        try:
+            _, stderr = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:  # kill it, or it trains on beside the rest of the suite
+            proc.kill()
+            pytest.fail(f"dime {args[0]} still ran 60 s after Ctrl-C; its stderr: {proc.communicate()[1]}")
         assert proc.returncode == 130 and "Traceback" not in stderr, stderr
         assert stderr.strip().splitlines()[-1].startswith("interrupted: ")
     assert not (tmp_path / "bc.npz").exists()  # no half-trained policy

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from dime_cli import interrupts
 from dime_cli.errors import ConfigError
 from dime_cli.fields import config_options
 from dime_cli.learn.dataset import Demonstrations
@@ -137,6 +138,7 @@ def _train(
         losses.append(total / max(count, 1))
         if progress is not None:
             progress(epoch, losses[-1])
+        interrupts.check()
     net.eval()
     return losses
 

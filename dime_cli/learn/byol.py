@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dime_cli import interrupts
 from dime_cli.learn.nets import ConvEncoder, F, images_to_tensor, mlp, nn, seed_everything, torch
 
 
@@ -137,6 +138,7 @@ def train_byol(
         losses.append(total / max(count, 1))
         if progress is not None:
             progress(epoch, losses[-1])
+        interrupts.check()
     model.encoder.eval()
     return model.encoder, losses
 

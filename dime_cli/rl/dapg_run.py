@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from dime_cli import interrupts
 from dime_cli.learn.nets import torch
 from dime_cli.learn.runner import make_runner
 from dime_cli.rl.dapg import DAPGConfig, ValueBaseline, behaviour_clone, dapg_update
@@ -78,6 +79,7 @@ def train_dapg_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pr
         log, terms = open_log(folder, runner, config, policy.arrays(), iteration if state is not None else None)
         policy_path = folder / "policy.npz"
         while env_steps < config.steps:
+            interrupts.check()  # a Ctrl-C whose KeyboardInterrupt a finalizer swallowed
             start = wall_clock()
             k = iteration
             jobs = [

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from dime_cli import interrupts
 from dime_cli.errors import ConfigError, DimeError
 from dime_cli.learn.nets import torch
 from dime_cli.learn.runner import make_runner
@@ -224,6 +225,7 @@ def train_ppo_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pro
         policy_path = folder / "policy.npz"
         per_iter = n_steps * algo.n_envs
         while env_steps < config.steps:
+            interrupts.check()  # a Ctrl-C whose KeyboardInterrupt a finalizer swallowed
             start = wall_clock()
             sink.items.clear()
             model.learn(per_iter, callback=callback, reset_num_timesteps=False, progress_bar=False)
