@@ -304,20 +304,24 @@ class VisualBCPolicy(_ChunkedPolicy):
         return policy
 
 
-def _config(method: str, options: dict[str, Any], defaults: dict[str, Any]) -> BCConfig:
+def bc_config(method: str, options: dict[str, Any]) -> BCConfig:
+    """The BCConfig that ``dime train bc|vbc`` trains with: VBC's default of 30 epochs, then the ``preset``
+    (default ``paper``), then the other ``options`` (BCConfig fields, checked)."""
+    options = dict(options)
     preset = options.pop("preset", "paper")
     if preset not in PRESETS:
         raise ConfigError(f"bc preset: expected one of {', '.join(PRESETS)}, got '{preset}'")
+    defaults = {"epochs": 30} if method == "vbc" else {}
     return BCConfig(**config_options(method, BCConfig, {**defaults, **PRESETS[preset], **options}))
 
 
 @LEARNERS.register("bc")
 def train_bc(demos: Demonstrations, options: dict[str, Any], progress: Progress | None = None) -> BCPolicy:
     """BC on the states (``options``: BCConfig fields and ``preset``)."""
-    return BCPolicy.train(demos, _config("bc", options, {}), progress)
+    return BCPolicy.train(demos, bc_config("bc", options), progress)
 
 
 @LEARNERS.register("vbc")
 def train_vbc(demos: Demonstrations, options: dict[str, Any], progress: Progress | None = None) -> VisualBCPolicy:
     """Visual BC on the robot images (``options``: BCConfig fields and ``preset``; 30 epochs by default)."""
-    return VisualBCPolicy.train(demos, _config("vbc", options, {"epochs": 30}), progress)
+    return VisualBCPolicy.train(demos, bc_config("vbc", options), progress)

@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from dime_cli.fields import coerce_option
 from dime_cli.learn.dataset import Demonstrations
 from dime_cli.learn.policy import Policy
 from dime_cli.registry import Registry
@@ -39,19 +38,15 @@ def train_policy(
 
 
 def planned_epochs(method: str, options: dict[str, Any]) -> int:
-    """How many epochs ``train_policy(method, ..., options)`` runs (BC and VBC: ``epochs`` or their preset's; VINN:
-    BYOL's ``byol_epochs``; 1 for INN, which only indexes): the total of a progress bar. A value of the wrong kind
-    is the learner's own one-line error."""
-    if method not in ("bc", "vbc", "vinn"):
-        return 1
-    key = "byol_epochs" if method == "vinn" else "epochs"
-    if key in options:
-        return int(coerce_option(method, key, options[key], int))
+    """How many epochs ``train_policy(method, ..., options)`` runs, read from the config the learner itself builds
+    (BC and VBC: ``epochs``; VINN: BYOL's; 1 for INN, which only indexes): the total of a progress bar. A bad
+    option is the learner's own one-line error, before any training."""
+    if method in ("bc", "vbc"):
+        from dime_cli.learn.bc import bc_config
+
+        return bc_config(method, options).epochs
     if method == "vinn":
-        from dime_cli.learn.byol import BYOLConfig
+        from dime_cli.learn.vinn import vinn_config
 
-        return BYOLConfig().epochs
-    from dime_cli.learn.bc import PRESETS, BCConfig
-
-    preset = PRESETS.get(str(options.get("preset", "paper")), {})
-    return int(preset.get("epochs", 30 if method == "vbc" else BCConfig().epochs))
+        return vinn_config(options).byol.epochs
+    return 1

@@ -145,7 +145,13 @@ def _nn_scale(emb: np.ndarray) -> float:
 @LEARNERS.register("vinn")
 def train_vinn(demos: Demonstrations, options: dict[str, Any], progress: Progress | None = None) -> VINNPolicy:
     """BYOL on the images, then the embedding index (``options``: VINNConfig fields, BYOL's as ``byol_KEY``)."""
-    byol = {k[5:]: options.pop(k) for k in list(options) if k.startswith("byol_")}
-    config = VINNConfig(**config_options("vinn", VINNConfig, options))
+    return VINNPolicy.train(demos, vinn_config(options), progress)
+
+
+def vinn_config(options: dict[str, Any]) -> VINNConfig:
+    """The VINNConfig that ``dime train vinn`` trains with: VINNConfig fields, BYOL's as ``byol_KEY`` (checked)."""
+    own = {k: v for k, v in options.items() if not k.startswith("byol_")}
+    byol = {k[5:]: v for k, v in options.items() if k.startswith("byol_")}
+    config = VINNConfig(**config_options("vinn", VINNConfig, own))
     config.byol = BYOLConfig(**config_options("vinn", BYOLConfig, byol, prefix="byol_"))
-    return VINNPolicy.train(demos, config, progress)
+    return config
