@@ -48,6 +48,9 @@ class EvalRequest:
     """The policy observes the exact object position instead of the tracker's reports."""
     gait: dict[str, Any] = field(default_factory=dict)
     """scripted: parameters of the task's gait over its defaults (fields of its ``Gait`` class)."""
+    sample: bool = False
+    """RL policy files: act with draws from the policy's Gaussian (seeded by each trial's reset seed), as its
+    training rollouts do, instead of its mean action."""
     video: Path | None = None
     """Film the first ``video_trials`` trials into this mp4 (None: no video)."""
     video_trials: int = 1
@@ -93,9 +96,12 @@ def evaluate_request(
             video=r.video,
             video_trials=r.video_trials,
             video_size=r.video_size,
+            sample=r.sample,
         )
         result.settings = {"policy": r.policy, **result.settings}
         return result
+    if r.sample:
+        raise DimeError(f"--sample: only an RL policy file draws its actions ({r.policy} is not one)")
     task, options = resolve_task(r.task or "rotate")
     policy, hz = make_policy(r.policy, task, r.episode, r.data, r.action_hz, r.gait)
     result = evaluate(

@@ -4,6 +4,7 @@ dime eval on an RL policy, dime plot curves, dime bench rl."""
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,10 @@ def test_dapg_resume_is_bit_for_bit_and_the_policy_evaluates(
     for flag in (["--option", "time_limit=1"], ["--action-hz", "30"], ["--privileged"]):
         assert main(["eval", "--policy", str(whole / "seed_0" / "policy.npz"), *flag]) == 2
         assert f"{flag[0]}: " in (err := capsys.readouterr().err) and "is an RL policy, which runs in" in err
+    assert main(["eval", "--policy", str(whole / "seed_0" / "policy.npz"), "--trials", "1", "--sample", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["settings"]["sampled"] is True
+    assert main(["eval", "--policy", "hold", "--task", "flip", "--trials", "1", "--sample"]) == 2
+    assert "--sample: only an RL policy file draws its actions" in capsys.readouterr().err
     video = tmp_path / "dapg.mp4"
     assert main(["eval", "--policy", str(whole / "seed_0" / "policy.npz"), "--trials", "1", "--out", str(video)]) == 0
     assert f"wrote {video}" in capsys.readouterr().out and video.stat().st_size > 1000

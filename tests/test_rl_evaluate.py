@@ -59,3 +59,24 @@ def test_ctrl_c_keeps_the_trials_that_finished() -> None:
 
     result = evaluate_rl("hold", "flip", 4, seed=2, progress=stop_after_two, env_overrides={"horizon_s": 0.3})
     assert result.interrupted and [t.seed for t in result.trials] == [2, 3]
+
+
+def test_sampled_evaluation_draws_from_the_policy(tmp_path: Path) -> None:
+    from dataclasses import asdict
+
+    from dime_cli.rl.env import ACTION_DIM, RLEnvConfig
+
+    # mean 0 (the hold posture), std 1: its draws are the random baseline's, trial for trial
+    arrays = {"w0": np.zeros((ACTION_DIM, OBS_DIM)), "b0": np.zeros(ACTION_DIM), "log_std": np.zeros(ACTION_DIM)}
+    path = tmp_path / "policy.npz"
+    save_npz(path, "rl", "flip", {"method": "dapg", "env": asdict(RLEnvConfig(task="flip"))}, arrays)
+    short = {"horizon_s": 0.3}
+    drawn = evaluate_rl(path, None, 2, seed=5, env_overrides=short, sample=True)
+    mean = evaluate_rl(path, None, 2, seed=5, env_overrides=short)
+    random = evaluate_rl("random", "flip", 2, seed=5, env_overrides=short)
+    assert drawn.trials == random.trials and drawn.settings["sampled"] and not mean.settings["sampled"]
+    assert all(abs(d.angle_deg - m.angle_deg) > 1e-6 for d, m in zip(drawn.trials, mean.trials, strict=True))
+    with pytest.raises(DimeError, match="--sample: only an RL policy file"):
+        from dime_cli.evaluation import evaluate_request
+
+        evaluate_request(EvalRequest("hold", task="flip", trials=1, sample=True))

@@ -209,6 +209,12 @@ def eval_(
     ),
     gait: list[str] = o.GAIT,
     privileged: bool = PRIVILEGED,
+    sample: bool = typer.Option(
+        False,
+        "--sample",
+        help="RL policy files: act with draws from the policy (seeded by each trial's reset seed), as its training "
+        "rollouts do; default its mean action.",
+    ),
     workers: int | None = WORKERS,
     ray_address: str | None = RAY_ADDRESS,
     video: Path | None = typer.Option(None, "--out", "-o", "--video", help="Write the first trial(s) to this mp4."),
@@ -235,6 +241,7 @@ def eval_(
         task_options=parse_options(option, "time_limit=60"),
         privileged=privileged,
         gait=parse_options(gait, "centring=0.5", "--gait"),
+        sample=sample,
         video=video,
         video_trials=video_trials,
         video_size=parse_size(view_size),

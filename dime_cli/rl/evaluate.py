@@ -40,11 +40,13 @@ def evaluate_rl(
     video: Path | None = None,
     video_trials: int = 1,
     video_size: tuple[int, int] = VIDEO_SIZE,
+    sample: bool = False,
 ) -> EvalResult:
-    """Run ``trials`` episodes (reset seeds seed, seed+1, ...) of an RL policy file, acting with the policy's mean,
-    or of the baseline ``hold`` or ``random`` (then ``task`` names the task), on ``runner`` (default: this
-    process; every runner gives the same trials). ``video``: the first ``video_trials`` run in this process,
-    filmed (the same trials as unfilmed)."""
+    """Run ``trials`` episodes (reset seeds seed, seed+1, ...) of an RL policy file, acting with the policy's mean
+    (``sample``: with draws from its Gaussian, the generator seeded by the trial's reset seed, as the random
+    baseline draws), or of the baseline ``hold`` or ``random`` (then ``task`` names the task), on ``runner``
+    (default: this process; every runner gives the same trials). ``video``: the first ``video_trials`` run in
+    this process, filmed (the same trials as unfilmed)."""
     if trials < 1:
         raise DimeError(f"--trials: expected at least 1, got {trials}")
     if str(policy) in ("hold", "random"):
@@ -55,7 +57,7 @@ def evaluate_rl(
     else:
         loaded = GaussianPolicy.load(Path(policy))
         config, arrays = loaded.config, loaded.arrays
-        env_cfg, kind, sampled = RLEnvConfig(**config["env"]), f"rl:{config.get('method', '?')}", False
+        env_cfg, kind, sampled = RLEnvConfig(**config["env"]), f"rl:{config.get('method', '?')}", sample
         if task is not None and task != env_cfg.task:
             raise DimeError(f"{policy}: this policy was trained for task '{env_cfg.task}', not '{task}'")
     for k, v in (env_overrides or {}).items():
@@ -63,7 +65,13 @@ def evaluate_rl(
     if arrays is None:  # a baseline, as wide as its environment's observation
         arrays = baseline_arrays(kind, env_cfg.obs_dim)
     jobs = [env_cfg.job(seed + i, seed + i if sampled else None) for i in range(trials)]
-    settings = {"seed": seed, "action_hz": env_cfg.action_hz, "horizon_s": env_cfg.horizon, "turn": env_cfg.turn}
+    settings = {
+        "seed": seed,
+        "action_hz": env_cfg.action_hz,
+        "horizon_s": env_cfg.horizon,
+        "turn": env_cfg.turn,
+        "sampled": sampled,
+    }
     result = EvalResult(env_cfg.task, dict(env_cfg.task_options), kind, settings=settings)
     pol = GaussianPolicy.in_env(env_cfg, arrays)
     runs, result.interrupted = run_trials(pol, jobs, runner, progress, video, video_trials, video_size)
