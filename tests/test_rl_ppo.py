@@ -36,13 +36,22 @@ def test_the_exported_actor_is_sb3s_mean_and_bc_fits_it() -> None:
         vec.close()
 
 
-def test_resume_continues_a_bcrl_run_bit_for_bit(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_noise_schedule() -> None:
+    c = PPOConfig(final_log_std=-2.0, anneal_steps=100)
+    assert [c.log_std_at(n, "bcrl") for n in (0, 50, 100, 500)] == [-1.0, -1.5, -2.0, -2.0]
+    assert c.log_std_at(0, "ppo") == 0.0 and PPOConfig().log_std_at(50, "bcrl") is None
+
+
+@pytest.mark.parametrize("schedule", [{}, {"final_log_std": -2.0, "anneal_steps": 12}])
+def test_resume_continues_a_bcrl_run_bit_for_bit(
+    schedule: dict[str, float], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     temp = tmp_path / "temp"
     temp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(temp))  # where SB3's default logger makes its folders
 
     def config(steps: int) -> RunConfig:
-        return RunConfig("bcrl", TINY, steps=steps, seeds=[0], eval_episodes=1, algo=ALGO)
+        return RunConfig("bcrl", TINY, steps=steps, seeds=[0], eval_episodes=1, algo=ALGO | schedule)
 
     train_run(config(18), tmp_path / "whole")
     train_run(config(6), tmp_path / "split")
@@ -55,4 +64,8 @@ def test_resume_continues_a_bcrl_run_bit_for_bit(tmp_path: Path, monkeypatch: py
     assert rows("whole") == rows("split") and len(rows("whole")) == 4
     a, b = (np.load(tmp_path / r / "seed_0" / "policy.npz") for r in ("whole", "split"))
     assert all(np.array_equal(a[k], b[k]) for k in a.files)
+    if schedule:  # the third iteration ran with the schedule's value at 12 steps, and PPO did not train it
+        np.testing.assert_allclose(a["log_std"], -2.0)
+    else:
+        assert np.abs(a["log_std"] + 1.0).max() > 1e-6  # learned: PPO moved it from the BC start's -1
     assert not list(temp.glob("SB3-*"))  # no SB3-<date> log folder left behind

@@ -76,11 +76,27 @@ class PPOConfig:
     """BCRL: BC minibatch."""
     bc_lr: float = 1e-3
     """BCRL: BC learning rate."""
+    final_log_std: float | None = None
+    """A noise schedule instead of a learned log standard deviation: from its start (``bc_log_std`` for BCRL,
+    ``log_std_init`` for PPO) linearly to this over ``anneal_steps`` environment steps, then held; PPO does not
+    train it. None: SB3's learned log std. For policies whose mean leans on the noise (docs/rl.md, Spin)."""
+    anneal_steps: int = 100_000
+    """Environment steps over which the log std goes to ``final_log_std``."""
 
     def __post_init__(self) -> None:
         self.hidden = tuple(self.hidden)
         if self.n_envs < 1 or self.episodes_per_env < 1 or self.batch_size < 2:
             raise ConfigError("ppo: n_envs and episodes_per_env must be >= 1, batch_size >= 2")
+        if self.anneal_steps < 1:
+            raise ConfigError(f"ppo: anneal_steps must be >= 1, got {self.anneal_steps}")
+
+    def log_std_at(self, env_steps: int, method: str) -> float | None:
+        """The scheduled log std for the iteration that starts after ``env_steps`` steps (None: learned)."""
+        if self.final_log_std is None:
+            return None
+        start = self.bc_log_std if method == "bcrl" else self.log_std_init
+        f = min(1.0, env_steps / self.anneal_steps)
+        return start + (self.final_log_std - start) * f
 
 
 def _make_env(config: dict[str, Any], base: int) -> JointTargetEnv:
@@ -228,6 +244,11 @@ def train_ppo_seed(config: RunConfig, seed: int, folder: Path, resume: bool, pro
             interrupts.check()  # a Ctrl-C whose KeyboardInterrupt a finalizer swallowed
             start = wall_clock()
             sink.items.clear()
+            scheduled = algo.log_std_at(env_steps, config.method)
+            if scheduled is not None:  # set before every iteration, also after a resume's load: only env_steps counts
+                with torch.no_grad():
+                    model.policy.log_std.requires_grad_(False)
+                    model.policy.log_std.fill_(scheduled)
             model.learn(per_iter, callback=callback, reset_num_timesteps=False, progress_bar=False)
             iteration += 1
             env_steps += per_iter
