@@ -253,8 +253,11 @@ def test_each_fault(rig: Callable[..., Rig], fault: str) -> None:
     r.run(0.3)
     r.hand.inject(fault)
     if fault in STOPPING_FAULTS:
-        reason = {"silence": "no joint positions from the index, middle, ring, thumb", "bus-off": "bus-off"}[fault]
-        with pytest.raises(SafetyError, match=re.escape(reason)):
+        # silence: the fingers whose last frame is older than the limit when the watchdog looks (those of the
+        # hand's last position cycle can be a few ms younger, so the message may name only the first of them)
+        silent = r"no joint positions from the (index|middle|ring|thumb)(, (middle|ring|thumb))* finger\(s\) for \d+ ms"
+        reason = {"silence": silent, "bus-off": re.escape("bus-off")}[fault]
+        with pytest.raises(SafetyError, match=reason):
             r.run(DEADLINE)
         assert_zero_then_off_and_nothing_after(r)
         return
