@@ -3,16 +3,17 @@ taken as RL policies."""
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from dime_cli.errors import DimeError
-from dime_cli.evaluation import EvalRequest
+from dime_cli.evaluation import EvalRequest, evaluate_request
 from dime_cli.learn.policy import save_npz
 from dime_cli.rl.arrays import numpy_mean
-from dime_cli.rl.env import OBS_DIM
+from dime_cli.rl.env import ACTION_DIM, OBS_DIM, RLEnvConfig
 from dime_cli.rl.evaluate import baseline_arrays, evaluate_rl
 
 
@@ -62,10 +63,6 @@ def test_ctrl_c_keeps_the_trials_that_finished() -> None:
 
 
 def test_sampled_evaluation_draws_from_the_policy(tmp_path: Path) -> None:
-    from dataclasses import asdict
-
-    from dime_cli.rl.env import ACTION_DIM, RLEnvConfig
-
     # mean 0 (the hold posture), std 1: its draws are the random baseline's, trial for trial
     arrays = {"w0": np.zeros((ACTION_DIM, OBS_DIM)), "b0": np.zeros(ACTION_DIM), "log_std": np.zeros(ACTION_DIM)}
     path = tmp_path / "policy.npz"
@@ -77,6 +74,4 @@ def test_sampled_evaluation_draws_from_the_policy(tmp_path: Path) -> None:
     assert drawn.trials == random.trials and drawn.settings["sampled"] and not mean.settings["sampled"]
     assert all(abs(d.angle_deg - m.angle_deg) > 1e-6 for d, m in zip(drawn.trials, mean.trials, strict=True))
     with pytest.raises(DimeError, match="--sample: only an RL policy file"):
-        from dime_cli.evaluation import evaluate_request
-
         evaluate_request(EvalRequest("hold", task="flip", trials=1, sample=True))
