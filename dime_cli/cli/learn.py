@@ -102,6 +102,12 @@ def train(
         help="RL: also observe the object's turn since the episode's start (39-d; docs/rl.md measures it; "
         "default off).",
     ),
+    action: str | None = typer.Option(
+        None,
+        "--action",
+        help="RL: goal (an action is the normalized joint goal) or change (it changes the goal, which is then "
+        "observed too; docs/rl.md measures both on Spin); default goal.",
+    ),
     eval_every: int | None = typer.Option(
         None, "--eval-every", min=1, help="RL: evaluate every N iterations (default 1)."
     ),
@@ -131,6 +137,7 @@ def train(
             action_hz,
             horizon,
             turn,
+            action,
             eval_every,
             eval_episodes,
             parse_options(option, "k=3"),

@@ -43,6 +43,9 @@ class Observation:
     object_quaternion: np.ndarray | None = None
     """(4,) the object's orientation (w, x, y, z, world frame, exact: the RL policies' privileged input); None
     where the source has none."""
+    goal: np.ndarray | None = None
+    """(16,) the joint goal the hand's controller holds (rad, command order), which the RL policies that change
+    their goal observe; None where the source has none."""
 
     @property
     def fingertips(self) -> np.ndarray:

@@ -106,6 +106,7 @@ class TaskSim(HandLoop):
             self.render(size) if size else None,
             self.backend.read().q.copy(),  # the scene's hand: the loop runs on the simulated backend
             self.data.xquat[self.task.body_id].copy(),
+            None if self.controller.q_goal is None else self.controller.q_goal.copy(),
         )
 
     def judge(self, options: dict[str, Any]) -> Task:

@@ -114,6 +114,8 @@ class Trajectory:
     """(T, 16) the measured joint angles it observed (rad)."""
     quaternions: np.ndarray
     """(T, 4) the object orientations it observed (w, x, y, z)."""
+    goals: np.ndarray
+    """(T, 16) the joint goal the controller held when it observed them (rad)."""
     actions: np.ndarray
     """(T, A) the actions it returned (fingertip targets, A = 12; joint targets, A = 16), as drawn (an action space
     clips them where it must)."""
@@ -241,6 +243,7 @@ def _trajectory(
         rows(lambda o: o.state),
         rows(lambda o: o.joints),
         rows(lambda o: o.object_quaternion),
+        rows(lambda o: o.goal),
         np.stack(actions),
         None if log_probs is None else np.array(log_probs),
         np.array([t["total"] for t in terms]),

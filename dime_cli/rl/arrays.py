@@ -1,7 +1,7 @@
 """The Gaussian MLP policy in numpy, from its arrays: what the rollout runner's workers run (no torch there).
 
 :class:`GaussianPolicy` is a :class:`~dime_cli.learn.policy.StochasticPolicy` over the learners' observation
-(``observation_width``) and 16 joint targets: :meth:`GaussianPolicy.act` is the mean action (evaluation),
+(``RLEnvConfig.obs_dim``) and 16 joint targets: :meth:`GaussianPolicy.act` is the mean action (evaluation),
 :meth:`GaussianPolicy.sample` a draw from N(mean, exp(log_std)^2) with the job's generator and its log-probability (RL
 sampling).
 """
@@ -18,7 +18,7 @@ import numpy as np
 from dime_cli.errors import ConfigError
 from dime_cli.learn.policy import Observation, StochasticPolicy, read_npz, save_npz
 from dime_cli.rl import KIND
-from dime_cli.rl.env import RLEnvConfig, observation_width, observed
+from dime_cli.rl.env import RLEnvConfig, observed, stored_env
 
 
 def numpy_mean(arrays: dict[str, np.ndarray], obs: np.ndarray) -> np.ndarray:
@@ -43,14 +43,15 @@ class GaussianPolicy(StochasticPolicy):
         self.config = dict(config or {})
         """The policy file's config: ``method`` and the ``env`` (RLEnvConfig fields) it acts in."""
         self._std = np.exp(self.arrays["log_std"])
-        self.turn = bool(self.config.get("env", {}).get("turn", False))
-        """Whether the policy observes the object's turn (its environment's ``turn``)."""
-        width, expected = self.arrays["w0"].shape[1], observation_width(self.turn)
+        self.env = RLEnvConfig(**stored_env(self.config.get("env") or {"task": task}))
+        """The environment the policy acts in (what it observes: the turn, the goal)."""
+        width, expected = self.arrays["w0"].shape[1], self.env.obs_dim
         if width != expected:
-            way = "with" if self.turn else "without"
+            turn = "with" if self.env.turn else "without"
+            goal = "with" if self.env.observes_goal else "without"
             raise ConfigError(
-                f"an RL policy for a {width}-d observation; its environment ({way} the object's turn) observes "
-                f"{expected}"
+                f"an RL policy for a {width}-d observation; its environment ({turn} the object's turn, {goal} the "
+                f"joint goal) observes {expected}"
             )
         self._start: np.ndarray | None = None
 
@@ -68,7 +69,7 @@ class GaussianPolicy(StochasticPolicy):
         self.check(observation)
         if self._start is None and observation.object_quaternion is not None:
             self._start = np.asarray(observation.object_quaternion, dtype=np.float64)
-        return numpy_mean(self.arrays, observed(observation, self._start, self.turn))
+        return numpy_mean(self.arrays, observed(observation, self._start, self.env))
 
     def sample(self, observation: Observation, rng: np.random.Generator) -> tuple[np.ndarray, float]:
         """A draw mean + std * z (z from ``rng``) and its log-probability."""

@@ -50,14 +50,18 @@ class Curve:
 
 def run_options(cfg: dict[str, Any]) -> str:
     """A run's settings away from the defaults, from its ``config.json`` as :func:`_read_run` reads it: the
-    ``--option`` fields, the action rate and horizon where not the defaults, the demonstrations where not the
-    bundled ones (``k=v`` comma-separated; '' for none)."""
+    ``--option`` fields, the action rate, horizon and action kind where not the defaults, the demonstrations
+    where not the bundled ones (``k=v`` comma-separated; '' for none)."""
     parts = [f"{k}={v}" for k, v in (cfg.get("algo") or {}).items()]
     env, default = cfg["env"], RLEnvConfig()
     if env["action_hz"] != default.action_hz:
         parts.append(f"action_hz={env['action_hz']:g}")
     if env["horizon_s"] != default.horizon_s:
         parts.append(f"horizon={env['horizon_s']:g} s")
+    if env["action"] != default.action:
+        parts.append(f"action={env['action']}")
+        if env["change_scale"] != default.change_scale:
+            parts.append(f"change_scale={env['change_scale']:g}")
     if cfg.get("demos") is not None:
         parts.append(f"demos={cfg['demos']}")
     if cfg.get("data") is not None:

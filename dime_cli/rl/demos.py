@@ -7,7 +7,9 @@ The episodes hold the measured joint angles, fingertips and object pose at 5 Hz 
 through the same warm-started IK, expressed as the environment's normalized goal (see
 :class:`~dime_cli.rl.env.JointTargetEnv`). The measured joint angles would not do: a finger pressing on the object
 stops short of its goal, and the gap is the force that moves the object. The object pose of
-the recordings is exact (privileged), as the learners' environment observes it.
+the recordings is exact (privileged), as the learners' environment observes it. Where the environment's actions
+change the goal (``RLEnvConfig.action="change"``), the labels are the changes that follow those goals and the
+observations hold the goal before each change (:func:`change_actions`).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 from dime_cli.episodes import schema as S
 from dime_cli.episodes.reader import Episode, episode_files, open_episode
 from dime_cli.errors import DimeError
-from dime_cli.rl.env import JointTargetEnv, observation_vector
+from dime_cli.rl.env import JointTargetEnv, changed, observation_vector
 
 
 @dataclass
@@ -71,12 +73,31 @@ def episode_demo(episode: Episode, env: JointTargetEnv, lead: int = 1) -> tuple[
     tips_g = _interp(grid, tt, tips.reshape(len(tt), 12))
     pose_g = _interp(grid, tp, pose)
     quat = pose_g[:, 3:] / np.linalg.norm(pose_g[:, 3:], axis=1, keepdims=True)
-    obs = observation_vector(np.concatenate([tips_g, pose_g[:, :3]], axis=1), qg, quat, None, env.config.turn)
-    goals = _ik_goals(episode, env, q[0])
-    tg, g = goals
+    tg, g = _ik_goals(episode, env, q[0])
     ahead = np.minimum(grid + lead * dt, tg[-1])
     actions = np.stack([env.action_from_goal(row) for row in _interp(ahead, tg, g)])
+    held = None
+    if env.config.observes_goal:
+        actions, held = change_actions(actions, env.config.change_scale)
+        held = np.stack([env.goal_from_action(row) for row in held])
+    state = np.concatenate([tips_g, pose_g[:, :3]], axis=1)
+    obs = observation_vector(state, qg, quat, None, env.config.turn, held)
     return obs.astype(np.float32), actions.astype(np.float32)
+
+
+def change_actions(goals: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """The change actions (n, 16) that follow the normalized goals ``goals`` (n, 16) from the posture (0) as
+    closely as changes of at most ``scale`` per step can, and the normalized goal held before each of them: each
+    action is the step to its goal divided by ``scale``, clipped to [-1, 1], so the labels and the goals observed
+    with them are what the environment would do with those actions."""
+    now = np.zeros(goals.shape[1])
+    actions, held = [], []
+    for goal in np.asarray(goals, dtype=np.float64):
+        held.append(now)
+        a = np.clip((goal - now) / scale, -1.0, 1.0)
+        actions.append(a)
+        now = changed(now, a, scale)
+    return np.asarray(actions), np.asarray(held)
 
 
 def _ik_goals(episode: Episode, env: JointTargetEnv, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

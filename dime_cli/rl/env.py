@@ -6,10 +6,13 @@ linear: a = 0 is the posture, a = 1 the upper soft limit, a = -1 the lower one. 
 teleoperation tracks the goal; no fingertip IK runs (docs/rl.md measures why). The observation (35,) is the paper's
 15-d state (fingertips, object position; x10, so decimetres) plus the 16 measured joint angles (rad) and the object's
 quaternion; with ``turn`` also the object's turn since the episode's first observation (39,: the quaternion q q0^-1,
-see :func:`turn`). Episodes have a fixed length (``horizon_s``): success or a drop does not end them, so every rollout
-of a fixed number of steps ends on an episode boundary (what makes ``--resume`` exact). An episode succeeds if the
-task's success rule held at any control period; the reward at each step is the task's dense reward at its end (named
-terms in ``info['terms']``).
+see :func:`turn`). With ``action="change"`` the action changes the joint goal instead of setting it (the goal moves
+by ``change_scale`` x a of each joint's normalized range per step, kept in [-1, 1]; a zero action holds the goal),
+and the observation also holds the goal itself (16 more, rad): a held output keeps raising the push on a peg that
+sticks, as an integral term does against dry friction (docs/rl.md, Spin). Episodes have a fixed length
+(``horizon_s``): success or a drop does not end them, so every rollout of a fixed number of steps ends on an episode
+boundary (what makes ``--resume`` exact). An episode succeeds if the task's success rule held at any control period;
+the reward at each step is the task's dense reward at its end (named terms in ``info['terms']``).
 """
 
 from __future__ import annotations
@@ -34,6 +37,10 @@ OBS_DIM = 35
 TURN_DIM = 4
 """With ``RLEnvConfig.turn``: the object's turn since the episode's first observation (the quaternion q q0^-1, world
 frame; see :func:`turn`), after the OBS_DIM entries."""
+GOAL_DIM = 16
+"""With ``RLEnvConfig.action == "change"``: the joint goal the controller holds (rad, command order), last."""
+ACTIONS = ("goal", "change")
+"""What an action is: the normalized joint goal itself, or a change of it (see the module docstring)."""
 ACTION_DIM = 16
 """One normalized joint target per hand joint (command order)."""
 POSITION_SCALE = 10.0
@@ -60,8 +67,18 @@ class RLEnvConfig:
     turn: bool = False
     """Also observe the object's turn since the episode's first observation (see :func:`turn`; docs/rl.md measures
     it: it did not help the BC start or DAPG at 60,000 steps, BCRL on Spin did better with it; off by default)."""
+    action: str = "goal"
+    """``goal``: an action is the normalized joint goal; ``change``: it changes the goal by ``change_scale`` x a per
+    step and the goal is observed too (see the module docstring; docs/rl.md measures both on Spin)."""
+    change_scale: float = 0.5
+    """With ``action="change"``: the change of the normalized goal (fraction of each joint's half-range) of a full
+    action, per step (0.5 at 10 Hz: from the posture to a limit in 0.2 s; the session-15 trial's value)."""
 
     def __post_init__(self) -> None:
+        if self.action not in ACTIONS:
+            raise ConfigError(f"action: expected one of {', '.join(ACTIONS)}, got {self.action!r}")
+        if not 0 < self.change_scale <= 2.0:
+            raise ConfigError(f"change_scale: expected a change in (0, 2] per step, got {self.change_scale}")
         if not 1.0 <= self.action_hz <= 100.0 or 300.0 % self.action_hz > 1e-9:
             raise ConfigError(f"action_hz: expected a divisor of 300 Hz in [1, 100], got {self.action_hz}")
         if self.horizon_s is not None and not self.horizon_s > 0:
@@ -75,7 +92,17 @@ class RLEnvConfig:
     @property
     def obs_dim(self) -> int:
         """Length of the observation (:func:`observation_width`)."""
-        return observation_width(self.turn)
+        return observation_width(self.turn, self.observes_goal)
+
+    @property
+    def observes_goal(self) -> bool:
+        """Whether the observation holds the controller's joint goal (``action="change"``)."""
+        return self.action == "change"
+
+    @property
+    def space(self) -> JointTargets:
+        """The action space of one episode."""
+        return JointTargets(self.steps, self.change_scale if self.action == "change" else 0.0)
 
     @property
     def steps(self) -> int:
@@ -95,7 +122,7 @@ class RLEnvConfig:
             dict(self.task_options),
             self.sim,
             True,
-            JointTargets(self.steps),
+            self.space,
             None if noise_seed is None else int(noise_seed),
         )
 
@@ -106,9 +133,9 @@ def stored_env(env: dict[str, Any]) -> dict[str, Any]:
     return {**asdict(RLEnvConfig()), **env}
 
 
-def observation_width(with_turn: bool) -> int:
-    """Length of the learners' observation: OBS_DIM, and TURN_DIM more with the turn."""
-    return OBS_DIM + TURN_DIM if with_turn else OBS_DIM
+def observation_width(with_turn: bool, with_goal: bool = False) -> int:
+    """Length of the learners' observation: OBS_DIM, TURN_DIM more with the turn, GOAL_DIM more with the goal."""
+    return OBS_DIM + (TURN_DIM if with_turn else 0) + (GOAL_DIM if with_goal else 0)
 
 
 def turn(quaternion: np.ndarray, start: np.ndarray) -> np.ndarray:
@@ -140,24 +167,31 @@ def observation_vector(
     quaternion: np.ndarray,
     start: np.ndarray | None = None,
     with_turn: bool = False,
+    goal: np.ndarray | None = None,
 ) -> np.ndarray:
     """The learners' observation (see OBS_DIM), float32, of one step's 15-d state, joint angles and object
     quaternion, or of (T, ...) rows of them; ``start`` is the object's quaternion at the episode's first
-    observation (None: that of the first row, or of this one), used ``with_turn`` only."""
+    observation (None: that of the first row, or of this one), used ``with_turn`` only; ``goal``: the controller's
+    joint goal (rad), observed last where given."""
     q = np.asarray(quaternion, dtype=np.float64)
     parts = [np.asarray(state, dtype=np.float64) * POSITION_SCALE, joints, q]
     if with_turn:
         q0 = (q[0] if q.ndim > 1 else q) if start is None else np.asarray(start, dtype=np.float64)
         parts.append(turn(q, np.broadcast_to(q0, q.shape)))
+    if goal is not None:
+        parts.append(np.asarray(goal, dtype=np.float64))
     return np.concatenate(parts, axis=-1).astype(np.float32)
 
 
-def observed(obs: Observation, start: np.ndarray | None = None, with_turn: bool = False) -> np.ndarray:
-    """The learners' observation of what :class:`TaskSim` shows a policy (``start``: the object's quaternion at the
-    episode's first observation; None: this is the first)."""
+def observed(obs: Observation, start: np.ndarray | None, env: RLEnvConfig) -> np.ndarray:
+    """The learners' observation in ``env`` of what :class:`TaskSim` shows a policy (``start``: the object's
+    quaternion at the episode's first observation; None: this is the first)."""
     if obs.joints is None or obs.object_quaternion is None:
         raise DimeError("an RL policy observes the joint angles and the object quaternion; this observation has none")
-    return observation_vector(obs.state, obs.joints, obs.object_quaternion, start, with_turn)
+    if env.observes_goal and obs.goal is None:
+        raise DimeError("an RL policy that changes the joint goal observes it; this observation has none")
+    goal = obs.goal if env.observes_goal else None
+    return observation_vector(obs.state, obs.joints, obs.object_quaternion, start, env.turn, goal)
 
 
 def goal_from_action(sim: TaskSim, action: np.ndarray) -> np.ndarray:
@@ -168,15 +202,38 @@ def goal_from_action(sim: TaskSim, action: np.ndarray) -> np.ndarray:
     return np.clip(posture + np.where(a >= 0, a * up, a * down), lo, hi)
 
 
+def action_from_goal(sim: TaskSim, q: np.ndarray) -> np.ndarray:
+    """The normalized action whose goal is ``q`` (rad) in ``sim``, clipped to [-1, 1] (the inverse of
+    :func:`goal_from_action` inside the soft limits)."""
+    posture, lo, hi = sim.posture, sim.controller.lower, sim.controller.upper
+    up, down = np.maximum(hi - posture, 1e-6), np.maximum(posture - lo, 1e-6)
+    dq = np.asarray(q, dtype=np.float64) - posture
+    return np.clip(np.where(dq >= 0, dq / up, dq / down), -1.0, 1.0)
+
+
+def changed(goal: np.ndarray, action: np.ndarray, scale: float) -> np.ndarray:
+    """The normalized goal after a change action: ``goal + scale * clip(action)``, kept in [-1, 1]."""
+    a = np.clip(np.asarray(action, dtype=np.float64).reshape(ACTION_DIM), -1.0, 1.0)
+    return np.clip(np.asarray(goal, dtype=np.float64) + scale * a, -1.0, 1.0)
+
+
 @dataclass(frozen=True)
 class JointTargets(ActionSpace):
-    """The learners' action space on the rollout runner: a normalized joint goal held for one action period (the
-    task judged every control period), ``steps`` actions an episode whatever happens."""
+    """The learners' action space on the rollout runner: a normalized joint goal (or, with ``change``, a change of
+    the goal the controller holds) held for one action period (the task judged every control period), ``steps``
+    actions an episode whatever happens."""
 
     steps: int
     """Policy steps per episode."""
+    change: float = 0.0
+    """0: an action is the normalized goal; > 0: it changes the goal by ``change`` x a
+    (``RLEnvConfig.change_scale``)."""
 
     def apply(self, sim: TaskSim, action: np.ndarray) -> TaskStatus:
+        if self.change:
+            held = sim.controller.q_goal
+            now = np.zeros(ACTION_DIM) if held is None else action_from_goal(sim, held)
+            action = changed(now, action, self.change)
         sim.set_joint_targets(goal_from_action(sim, action))
         succeeded = False
         for _ in range(steps_per(sim.config.action_hz)):
@@ -203,7 +260,7 @@ class JointTargetEnv(gym.Env):  # type: ignore[name-defined]
         self.config = config or RLEnvConfig(**overrides)
         c = self.config
         self.sim = TaskSim(c.task, c.task_options, c.sim)
-        self.space = JointTargets(c.steps)
+        self.space = c.space
         self.period_steps = steps_per(c.action_hz)
         """Control periods per action."""
         self.render_mode = render_mode
@@ -230,16 +287,13 @@ class JointTargetEnv(gym.Env):  # type: ignore[name-defined]
         return goal_from_action(self.sim, action)
 
     def action_from_goal(self, q: np.ndarray) -> np.ndarray:
-        """The normalized action whose goal is ``q`` (clipped to [-1, 1])."""
-        up = np.maximum(self.upper - self.posture, 1e-6)
-        down = np.maximum(self.posture - self.lower, 1e-6)
-        dq = np.asarray(q, dtype=np.float64) - self.posture
-        return np.clip(np.where(dq >= 0, dq / up, dq / down), -1.0, 1.0)
+        """The normalized goal of ``q`` (rad; clipped to [-1, 1]): with ``action="goal"``, the action that sets it."""
+        return action_from_goal(self.sim, q)
 
     # ---- gymnasium ----
     def observe(self) -> np.ndarray:
         """The observation now (one tracker report)."""
-        return observed(self.sim.observe(), self._start, self.config.turn)
+        return observed(self.sim.observe(), self._start, self.config)
 
     def seed_training(self, base: int, episode_index: int = 0) -> None:
         """Seed the training-episode sequence (resets without a seed draw episode_seed(base, k), k = 0, 1, ...)."""
@@ -254,7 +308,7 @@ class JointTargetEnv(gym.Env):  # type: ignore[name-defined]
             self.episode_index += 1
         first = self.sim.reset(int(seed))
         self._start = np.asarray(first.object_quaternion, dtype=np.float64)
-        obs = observed(first, None, self.config.turn)
+        obs = observed(first, None, self.config)
         self._t, self._succeeded, self._return = 0, False, 0.0
         self._terms = {}
         return obs, {"seed": int(seed)}

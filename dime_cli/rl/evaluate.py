@@ -70,6 +70,7 @@ def evaluate_rl(
         "action_hz": env_cfg.action_hz,
         "horizon_s": env_cfg.horizon,
         "turn": env_cfg.turn,
+        "action": env_cfg.action,
         "sampled": sampled,
     }
     result = EvalResult(env_cfg.task, dict(env_cfg.task_options), kind, settings=settings)

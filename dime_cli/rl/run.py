@@ -218,6 +218,7 @@ def run_config(
     action_hz: float | None = None,
     horizon_s: float | None = None,
     turn: bool | None = None,
+    action: str | None = None,
     eval_every: int | None = None,
     eval_episodes: int | None = None,
     algo: dict[str, Any] | None = None,
@@ -238,10 +239,11 @@ def run_config(
     if method == "ppo" and data is not None:
         raise DimeError("--data: ppo learns from scratch and reads no demonstrations (bcrl and dapg do)")
     start = base if base is not None else RunConfig(method, RLEnvConfig(**env_task), steps=DEFAULT_STEPS, seeds=[0])
+    given = {"action_hz": action_hz, "horizon_s": horizon_s, "turn": turn, "action": action}
     env = replace(
         start.env,
         **env_task,
-        **{k: v for k, v in {"action_hz": action_hz, "horizon_s": horizon_s, "turn": turn}.items() if v is not None},
+        **{k: v for k, v in given.items() if v is not None},
     )
     return RunConfig(
         method=method,

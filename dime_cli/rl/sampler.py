@@ -21,9 +21,10 @@ from dime_cli.rl.arrays import GaussianPolicy
 from dime_cli.rl.env import RLEnvConfig, observation_vector
 
 Episode = dict[str, Any]
-"""obs (T, the environment's obs_dim; the turn from its first row), actions (T, 16) (as sampled, before the env clips
-them), log_probs (T,) (sampled episodes) or None, rewards (T,), success (bool: at any control period), dropped (bool:
-it ended dropped, never having succeeded), terms (per-term sums, ``total`` among them), seed (int)."""
+"""obs (T, the environment's obs_dim; the turn from its first row; the goal held before each action), actions (T, 16)
+(as sampled, before the env clips them), log_probs (T,) (sampled episodes) or None, rewards (T,), success (bool: at
+any control period), dropped (bool: it ended dropped, never having succeeded), terms (per-term sums, ``total`` among
+them), seed (int)."""
 
 
 def episode(result: RolloutResult, env: RLEnvConfig) -> Episode:
@@ -31,7 +32,9 @@ def episode(result: RolloutResult, env: RLEnvConfig) -> Episode:
     t = result.trajectory
     assert t is not None, "RL jobs ask for trajectories"
     return {
-        "obs": observation_vector(t.states, t.joints, t.quaternions, None, env.turn).astype(np.float64),
+        "obs": observation_vector(
+            t.states, t.joints, t.quaternions, None, env.turn, t.goals if env.observes_goal else None
+        ).astype(np.float64),
         "actions": t.actions,
         "log_probs": t.log_probs,
         "rewards": t.rewards,
