@@ -97,6 +97,24 @@ def test_no_turn_trains_the_35_d_observation_and_evaluates_in_it(
     assert widths == {"--turn": 39, "--no-turn": 35}
 
 
+def test_a_change_action_run_observes_the_goal_and_evaluates_in_its_space(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    algo = ["--option", "n_envs=1", "--option", "episodes_per_env=1", "--option", "batch_size=3"]
+    run = tmp_path / "change"
+    args = ["train", "bcrl", *TINY, "--demos", "1", *algo, "--turn", "--action", "change", "--steps", "3"]
+    assert main([*args, "--out", str(run)]) == 0
+    assert np.load(run / "seed_0" / "policy.npz")["w0"].shape[1] == 39 + 16
+    assert json.loads((run / "config.json").read_text())["env"]["action"] == "change"
+    capsys.readouterr()
+    assert main(["eval", "--policy", str(run / "seed_0" / "policy.npz"), "--trials", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["settings"]["action"] == "change"
+    assert main([*args, "--action", "delta", "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err
+    assert "expected one of goal, change, got 'delta'" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "bad").exists()
+
+
 def test_rl_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["train", "dapg", "--steps", "3", "--out", str(tmp_path / "r")]) == 2
     assert "--task" in capsys.readouterr().err

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from dime_cli.errors import DimeError
-from dime_cli.rl.demos import bundled_demos, load_joint_demos
-from dime_cli.rl.env import OBS_DIM, JointTargetEnv, RLEnvConfig
+from dime_cli.rl.demos import bundled_demos, change_actions, load_joint_demos
+from dime_cli.rl.env import OBS_DIM, JointTargetEnv, RLEnvConfig, changed
 
 
 def _replay(env: JointTargetEnv, actions: np.ndarray, seed: int) -> bool:
@@ -50,3 +50,29 @@ def test_episodes_of_another_task_are_refused(tmp_path: Path) -> None:
         load_joint_demos(bundled_demos("flip"), env, limit=1)
     with pytest.raises(DimeError, match="no successful 'spin' episodes"):
         load_joint_demos(tmp_path, env)
+
+
+def test_change_labels_follow_the_goals_as_the_environment_would() -> None:
+    rng = np.random.default_rng(0)
+    goals = np.clip(np.cumsum(rng.normal(0, 0.4, (40, 16)), axis=0), -1, 1)
+    actions, held = change_actions(goals, 0.5)
+    assert np.all(np.abs(actions) <= 1) and np.array_equal(held[0], np.zeros(16))
+    now = np.zeros(16)
+    for a, h, g in zip(actions, held, goals, strict=True):  # replayed through the environment's own rule
+        np.testing.assert_array_equal(h, now)
+        now = changed(now, a, 0.5)
+        reachable = np.abs(g - h) <= 0.5
+        np.testing.assert_allclose(now[reachable], g[reachable], atol=1e-12)  # a reachable goal is reached
+        assert np.all(np.abs(g - now)[~reachable] < np.abs(g - h)[~reachable])  # a far one is approached
+
+
+def test_change_demonstrations_observe_the_goal_and_their_replay_spins_the_knob() -> None:
+    env = JointTargetEnv(RLEnvConfig(task="spin", action="change"))
+    try:
+        demos = load_joint_demos(bundled_demos("spin"), env, limit=1)
+        assert demos.obs.shape[1] == OBS_DIM + 16
+        np.testing.assert_allclose(demos.obs[0, -16:], env.posture, atol=1e-6)  # the episode starts at the posture
+        assert _replay(env, demos.actions, demos.seeds[0])
+        assert not _replay(env, np.zeros((1, 16)), demos.seeds[0])
+    finally:
+        env.close()

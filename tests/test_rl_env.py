@@ -7,7 +7,16 @@ import numpy as np
 import pytest
 
 from dime_cli.errors import ConfigError
-from dime_cli.rl.env import ACTION_DIM, OBS_DIM, JointTargetEnv, RLEnvConfig, episode_seed, turn
+from dime_cli.rl.env import (
+    ACTION_DIM,
+    GOAL_DIM,
+    OBS_DIM,
+    JointTargetEnv,
+    RLEnvConfig,
+    changed,
+    episode_seed,
+    turn,
+)
 
 
 @pytest.fixture(scope="module")
@@ -85,3 +94,31 @@ def test_spin_observes_the_knob_turn_since_the_reset_whatever_its_start() -> Non
         w = float(env.observe()[35])
         assert np.degrees(2 * np.arccos(min(1.0, abs(w)))) == pytest.approx(100.0, abs=0.1)
     env.close()
+
+
+def test_a_change_action_moves_the_held_goal_and_the_goal_is_observed() -> None:
+    cfg = RLEnvConfig(task="flip", horizon_s=0.3, action="change", change_scale=0.5)
+    env = JointTargetEnv(cfg)
+    try:
+        obs, _ = env.reset(seed=3)
+        assert cfg.obs_dim == OBS_DIM + GOAL_DIM == obs.shape[0]
+        np.testing.assert_allclose(obs[-GOAL_DIM:], env.posture, atol=1e-6)  # the reset holds the posture
+        obs, *_ = env.step(np.zeros(ACTION_DIM))  # a zero change holds the goal
+        np.testing.assert_allclose(obs[-GOAL_DIM:], env.posture, atol=1e-6)
+        a = np.linspace(-1.0, 1.0, ACTION_DIM)
+        obs, *_ = env.step(a)
+        np.testing.assert_allclose(env.action_from_goal(obs[-GOAL_DIM:]), 0.5 * a, atol=1e-6)
+        np.testing.assert_allclose(obs[-GOAL_DIM:], env.sim.controller.q_goal, atol=1e-6)
+        obs, *_ = env.step(3 * a)  # clipped to +-1 per step, then to the box
+        expected = np.clip(0.5 * a + 0.5 * np.clip(3 * a, -1, 1), -1, 1)
+        np.testing.assert_allclose(env.action_from_goal(obs[-GOAL_DIM:]), expected, atol=1e-6)
+    finally:
+        env.close()
+    np.testing.assert_allclose(changed(np.full(ACTION_DIM, 0.9), np.ones(ACTION_DIM), 0.5), np.ones(ACTION_DIM))
+
+
+def test_bad_action_kinds_are_refused() -> None:
+    with pytest.raises(ConfigError, match="action: expected one of goal, change, got 'delta'"):
+        RLEnvConfig(action="delta")
+    with pytest.raises(ConfigError, match="change_scale"):
+        RLEnvConfig(action="change", change_scale=0.0)

@@ -44,9 +44,13 @@ def test_policy_files_round_trip_and_other_kinds_are_refused(tmp_path: Path) -> 
     narrow = GaussianMLP(OBS_DIM, 16, (4,), seed=0).arrays()  # a file whose width is not its environment's
     save_npz(tmp_path / "old.npz", "rl", "flip", {"method": "dapg", "env": {"task": "flip", "turn": True}}, narrow)
     with pytest.raises(
-        ConfigError, match="for a 35-d observation; its environment .with the object's turn. observes 39"
+        ConfigError,
+        match="for a 35-d observation; its environment .with the object's turn, without the joint goal. observes 39",
     ):
         GaussianPolicy.load(tmp_path / "old.npz")
+    save_npz(tmp_path / "change.npz", "rl", "spin", {"method": "bcrl", "env": {"action": "change"}}, narrow)
+    with pytest.raises(ConfigError, match="without the object's turn, with the joint goal. observes 51"):
+        GaussianPolicy.load(tmp_path / "change.npz")
 
 
 def test_the_policy_measures_the_turn_from_the_first_observation_after_a_reset() -> None:

@@ -3,6 +3,8 @@ the runner's episode is the Gymnasium environment's; draws and their log-probabi
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -19,8 +21,8 @@ CFG = RLEnvConfig(task="flip", horizon_s=0.3)
 """Three-step episodes: the runners' equality does not need long ones."""
 
 
-def _arrays() -> dict[str, np.ndarray]:
-    pol = GaussianMLP(OBS_DIM, ACTION_DIM, (8,), init_log_std=-0.5, seed=3)
+def _arrays(width: int = OBS_DIM) -> dict[str, np.ndarray]:
+    pol = GaussianMLP(width, ACTION_DIM, (8,), init_log_std=-0.5, seed=3)
     with torch.no_grad():
         pol.layers[-1].weight.mul_(30.0)  # a mean that depends on the observation
     return pol.arrays()
@@ -52,10 +54,11 @@ def test_serial_and_process_runners_sample_the_same_episodes_bit_for_bit() -> No
     assert a[3]["log_probs"] is None and a[0]["log_probs"].shape == (3,)
 
 
-def test_the_runners_episode_is_the_gym_envs_and_log_probs_are_the_policys() -> None:
-    arrays = _arrays()
-    (ep,) = sample(SerialRunner(), CFG, arrays, [CFG.job(7, 5)])
-    env = JointTargetEnv(CFG)
+@pytest.mark.parametrize("cfg", [CFG, replace(CFG, action="change", turn=True)], ids=["goal", "change+turn"])
+def test_the_runners_episode_is_the_gym_envs_and_log_probs_are_the_policys(cfg: RLEnvConfig) -> None:
+    arrays = _arrays(cfg.obs_dim)
+    (ep,) = sample(SerialRunner(), cfg, arrays, [cfg.job(7, 5)])
+    env = JointTargetEnv(cfg)
     try:
         obs, _ = env.reset(seed=7)
         rows, rewards = [obs], []
@@ -67,9 +70,11 @@ def test_the_runners_episode_is_the_gym_envs_and_log_probs_are_the_policys() -> 
         env.close()
     assert truncated
     np.testing.assert_array_equal(ep["obs"], np.asarray(rows[:-1], dtype=np.float64))
+    if cfg.observes_goal:  # the goal observed moves with the changes
+        assert not np.allclose(ep["obs"][2, -16:], ep["obs"][0, -16:])
     np.testing.assert_array_equal(ep["rewards"], rewards)
     assert ep["terms"]["total"] == pytest.approx(info["episode_summary"]["return"])
-    pol = GaussianMLP(OBS_DIM, ACTION_DIM, (8,), seed=0)
+    pol = GaussianMLP(cfg.obs_dim, ACTION_DIM, (8,), seed=0)
     pol.load_arrays(arrays)
     with torch.no_grad():
         expected = pol.log_prob(ep["obs"], ep["actions"]).numpy()

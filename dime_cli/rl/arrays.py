@@ -43,7 +43,7 @@ class GaussianPolicy(StochasticPolicy):
         self.config = dict(config or {})
         """The policy file's config: ``method`` and the ``env`` (RLEnvConfig fields) it acts in."""
         self._std = np.exp(self.arrays["log_std"])
-        self.env = RLEnvConfig(**stored_env(self.config.get("env") or {"task": task}))
+        self.env = RLEnvConfig(**stored_env({"task": task, **self.config.get("env", {})}))
         """The environment the policy acts in (what it observes: the turn, the goal)."""
         width, expected = self.arrays["w0"].shape[1], self.env.obs_dim
         if width != expected:
