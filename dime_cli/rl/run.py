@@ -30,10 +30,12 @@ from dime_cli.rl.methods import METHODS
 from dime_cli.rl.sampler import evaluation_jobs, sample
 from dime_cli.tasks import resolve_task
 
-TRAINERS: Registry[Callable[..., Path]] = Registry("RL method", ("dime_cli.rl.dapg_run", "dime_cli.rl.ppo"))
+IMPLEMENTATIONS = ("dime_cli.rl.dapg_run", "dime_cli.rl.ppo")
+"""The modules that register the RL methods' trainers and configs (imported when a method is looked up)."""
+TRAINERS: Registry[Callable[..., Path]] = Registry("RL method", IMPLEMENTATIONS)
 """Method name -> the function that trains one seed: (config, seed, folder, resume, progress) -> policy file;
 each registers itself beside its implementation."""
-ALGO_CONFIGS: Registry[type] = Registry("RL method", ("dime_cli.rl.dapg_run", "dime_cli.rl.ppo"))
+ALGO_CONFIGS: Registry[type] = Registry("RL method", IMPLEMENTATIONS)
 """Method name -> the dataclass its ``--option`` fields belong to (PPOConfig, DAPGConfig), registered beside the
 trainer."""
 CSV_FIELDS = [
