@@ -49,11 +49,15 @@ def test_mean_and_standard_error_over_seeds(tmp_path: Path) -> None:
 def test_runs_of_one_method_with_other_settings_tell_apart(tmp_path: Path) -> None:
     base = _run(tmp_path / "a", "bcrl", "flip", [[0.0, 0.5]])
     tuned = _run(tmp_path / "b", "bcrl", "flip", [[0.0, 0.7]])
-    cfg = {"method": "bcrl", "env": {"task": "flip", "action_hz": 30.0, "horizon_s": 2.0}, "demos": 10,
-           "data": "/x/demos_spin150", "algo": {"learning_rate": 0.0001, "episodes_per_env": 8}}  # fmt: skip
+    env = {"task": "flip", "action_hz": 30.0, "horizon_s": 2.0, "action": "change", "change_scale": 0.2}
+    cfg = {"method": "bcrl", "env": env, "demos": 10, "data": "/x/demos_spin150",
+           "algo": {"learning_rate": 0.0001, "episodes_per_env": 8}}  # fmt: skip
     (tuned / "config.json").write_text(json.dumps(cfg))
     labels = [c.label for c in plot_curves([base, tuned], tmp_path / "fig.png")]
-    options = "learning_rate=0.0001, episodes_per_env=8, action_hz=30, horizon=2 s, demos=10, data=demos_spin150"
+    options = (
+        "learning_rate=0.0001, episodes_per_env=8, action_hz=30, horizon=2 s, action=change, change_scale=0.2, "
+        "demos=10, data=demos_spin150"
+    )
     assert labels == ["BCRL (1 seed)", f"BCRL (1 seed, {options})"]
     assert [summarize_run(r).cells()[3] for r in (base, tuned)] == ["-", options]
 
