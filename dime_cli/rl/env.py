@@ -194,27 +194,35 @@ def observed(obs: Observation, start: np.ndarray | None, env: RLEnvConfig) -> np
     return observation_vector(obs.state, obs.joints, obs.object_quaternion, start, env.turn, goal)
 
 
+def _clipped(action: np.ndarray) -> np.ndarray:
+    """A normalized action (ACTION_DIM,), float64, clipped to [-1, 1]."""
+    return np.clip(np.asarray(action, dtype=np.float64).reshape(ACTION_DIM), -1.0, 1.0)
+
+
+def _half_ranges(sim: TaskSim) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The posture and each joint's range above and below it inside the soft limits (rad; at least 1e-6): a = 0,
+    a = 1 and a = -1 (the posture is computed once: the task derives it on each call)."""
+    posture, lo, hi = sim.posture, sim.controller.lower, sim.controller.upper
+    return posture, np.maximum(hi - posture, 1e-6), np.maximum(posture - lo, 1e-6)
+
+
 def goal_from_action(sim: TaskSim, action: np.ndarray) -> np.ndarray:
     """Joint goal (16, rad) of a normalized action in ``sim`` (see the module docstring)."""
-    posture, lo, hi = sim.posture, sim.controller.lower, sim.controller.upper
-    a = np.clip(np.asarray(action, dtype=np.float64).reshape(ACTION_DIM), -1.0, 1.0)
-    up, down = np.maximum(hi - posture, 1e-6), np.maximum(posture - lo, 1e-6)
-    return np.clip(posture + np.where(a >= 0, a * up, a * down), lo, hi)
+    a, (posture, up, down) = _clipped(action), _half_ranges(sim)
+    return np.clip(posture + np.where(a >= 0, a * up, a * down), sim.controller.lower, sim.controller.upper)
 
 
 def action_from_goal(sim: TaskSim, q: np.ndarray) -> np.ndarray:
     """The normalized action whose goal is ``q`` (rad) in ``sim``, clipped to [-1, 1] (the inverse of
     :func:`goal_from_action` inside the soft limits)."""
-    posture, lo, hi = sim.posture, sim.controller.lower, sim.controller.upper
-    up, down = np.maximum(hi - posture, 1e-6), np.maximum(posture - lo, 1e-6)
+    posture, up, down = _half_ranges(sim)
     dq = np.asarray(q, dtype=np.float64) - posture
     return np.clip(np.where(dq >= 0, dq / up, dq / down), -1.0, 1.0)
 
 
 def changed(goal: np.ndarray, action: np.ndarray, scale: float) -> np.ndarray:
     """The normalized goal after a change action: ``goal + scale * clip(action)``, kept in [-1, 1]."""
-    a = np.clip(np.asarray(action, dtype=np.float64).reshape(ACTION_DIM), -1.0, 1.0)
-    return np.clip(np.asarray(goal, dtype=np.float64) + scale * a, -1.0, 1.0)
+    return np.clip(np.asarray(goal, dtype=np.float64) + scale * _clipped(action), -1.0, 1.0)
 
 
 @dataclass(frozen=True)
