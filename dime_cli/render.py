@@ -5,10 +5,18 @@ selects EGL when ``MUJOCO_GL`` is unset and no display exists (``osmesa`` also w
 
 On a CPU (Mesa's llvmpipe) the frame cost is the shadow pass, the floor's reflection (a second scene pass) and
 multisampling. Measured at 320x240 on this 2-core machine: all three 38 ms, no shadow 18 ms, no shadow and no
-reflection 10 ms; 4x multisampling doubles what is left. So offscreen **videos** (``quality="video"``: teleop,
-record, replay and eval videos) turn all three off, which keeps a frame near 10-16 ms up to 640x480, while the
-learners' robot images and the interactive viewer keep the **full** look (``quality="full"``: what the bundled
-demonstrations were recorded with).
+reflection 10 ms; 4x multisampling doubles what is left. Offscreen **videos** (teleop, record, replay and eval) are
+rendered **flat** (``quality="flat"``: no shadow, no reflection, no multisampling); the interactive viewer keeps
+the **full** look.
+
+The learners' **robot images** keep the full look by default (:data:`ROBOT_IMAGE_QUALITY`), although at their
+48 px the flat look costs 0.14-0.18x as much and ``smooth`` (flat with multisampling) 0.27-0.37x (``dime bench
+learn``): VINN learned less from cheaper images. On the flip bundle re-rendered in each look (the same
+transitions) and the same three BYOL seeds, 50 trials each (session 18): full 8 / 33 / 5 successes, flat 8 / 3 / 1,
+smooth 16 on the seed where full had 33. The shadows and the anti-aliased edges carry what the encoder uses.
+``dime record --robot-image-quality`` chooses the look, each episode names it (``robot_image_quality``), and an
+image policy renders the look it was trained on (:data:`LEGACY_ROBOT_IMAGE_QUALITY` for episodes and policies
+from before the field).
 
 Videos are written with OpenCV's ``mp4v`` encoder (the only mp4 encoder in the headless OpenCV wheel), into a
 temporary file that replaces the target only when the video is complete, so an interrupted run never leaves a
@@ -27,7 +35,7 @@ import cv2
 import mujoco
 import numpy as np
 
-from dime_cli.errors import DimeError
+from dime_cli.errors import ConfigError, DimeError
 
 
 def has_display() -> bool:
@@ -50,8 +58,23 @@ def check_video_path(path: str | Path) -> Path:
     return output_file(path)
 
 
-RENDER_QUALITIES = ("full", "video")
-"""``full``: shadows, reflections and the model's multisampling; ``video``: none of them (5x faster on a CPU)."""
+RENDER_QUALITIES = ("full", "smooth", "flat")
+"""``full``: shadows, reflections and the model's multisampling; ``smooth``: multisampling only; ``flat``: none of
+them (7x cheaper than full on a CPU)."""
+
+ROBOT_IMAGE_QUALITY = "full"
+"""The default look of the robot images recorded with demonstrations (and so rendered for the image policies)."""
+
+LEGACY_ROBOT_IMAGE_QUALITY = "full"
+"""The look of robot images in episodes (and image policies trained on them) that do not name theirs: the look
+every robot image had before ``robot_image_quality`` was recorded."""
+
+
+def check_quality(quality: str, field: str = "quality") -> str:
+    """``quality`` if it is one of :data:`RENDER_QUALITIES`; else a ConfigError naming ``field``."""
+    if quality not in RENDER_QUALITIES:
+        raise ConfigError(f"{field}: expected one of {', '.join(RENDER_QUALITIES)}, got '{quality}'")
+    return quality
 
 
 def draw_label(image: np.ndarray, text: str, corner: str = "top-left") -> np.ndarray:
@@ -88,13 +111,12 @@ class Renderer:
             raise DimeError(f"render size must be at least 16x16 pixels, got {width}x{height}")
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
             raise DimeError(f"the scene has no camera '{camera}' (cameras: {', '.join(camera_names(model))})")
-        if quality not in RENDER_QUALITIES:
-            raise ValueError(f"render quality must be one of {', '.join(RENDER_QUALITIES)}, got '{quality}'")
+        check_quality(quality)
         # The offscreen buffer must hold the frame; growing it on the compiled model is allowed.
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         samples = model.vis.quality.offsamples
-        if quality == "video":  # read when the context is made: no multisampled buffer for this renderer
+        if quality == "flat":  # read when the context is made: no multisampled buffer for this renderer
             model.vis.quality.offsamples = 0
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
@@ -116,7 +138,7 @@ class Renderer:
     def update(self, data: mujoco.MjData, decorate: Callable[[mujoco.MjvScene], None] | None = None) -> None:
         """Copy the scene out of ``data`` (fast; hold the simulation's lock for this part only)."""
         self._renderer.update_scene(data, camera=self.camera)
-        if self.quality == "video":
+        if self.quality in ("flat", "smooth"):
             flags = self._renderer.scene.flags
             flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
             flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
@@ -192,7 +214,7 @@ class SceneVideo:
     """Renders snapshots of a scene and writes them to an mp4 on a thread of its own.
 
     :meth:`add` copies the state (``qpos``, mocap) and hands it to the thread; the thread owns the GL context, sets
-    its own ``MjData`` to the state, renders at ``quality="video"``, lets ``compose(rgb, payload)`` build the frame
+    its own ``MjData`` to the state, renders at ``quality="flat"``, lets ``compose(rgb, payload)`` build the frame
     (e.g. the camera image beside the robot) and encodes it. MuJoCo's renderer and OpenCV release the interpreter
     lock, so on a 2-core machine the video costs the loop only the copy. The queue is bounded: when the thread
     falls behind, :meth:`add` waits, so every frame is written.
@@ -240,7 +262,7 @@ class SceneVideo:
 
     def _run(self) -> None:
         try:
-            renderer = Renderer(self.model, *self.size, camera=self.camera, quality="video")
+            renderer = Renderer(self.model, *self.size, camera=self.camera, quality="flat")
         except BaseException as exc:
             self._error = exc
             self._ready.set()

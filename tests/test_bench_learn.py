@@ -17,3 +17,6 @@ def test_quick_bench() -> None:
     assert rollouts[0].ratio == 1.0 and all(f.value > 0 and f.unit == "trials/s" for f in rollouts)
     judged = [f for f in report.figures if f.name.startswith("Rotate 90 + 180")]
     assert len(judged) == 1 and judged[0].met is True and judged[0].ratio is not None and judged[0].ratio > 0
+    looks = [f for f in report.figures if "robot image" in f.name]
+    assert [f.name.split()[0] for f in looks] == ["flip", "flip", "spin", "spin", "rotate", "rotate"]
+    assert all(f.value > 0 and f.ratio is not None and 0 < f.ratio < 1 for f in looks)  # both cheaper than full

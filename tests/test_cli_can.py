@@ -47,7 +47,21 @@ def test_can_monitor_demo(capsys: pytest.CaptureFixture[str]) -> None:
 def test_can_emulate_with_a_fault(tmp_path: Path) -> None:
     log = tmp_path / "emu.json"
     assert (
-        main(["can", "emulate", "--seconds", "0.3", "--fault", "silence", "--fault-after", "0.1", "--log", str(log)])
+        main(
+            [
+                "can",
+                "emulate",
+                "--channel",
+                "127.0.0.1:0",
+                "--seconds",
+                "0.3",
+                "--fault",
+                "silence",
+                "--fault-after",
+                "0.1",
+            ]
+            + ["--log", str(log)]
+        )
         == 0
     )
     assert json.loads(log.read_text())["servo_on"] is False

@@ -364,7 +364,7 @@ def test_ctrl_c_while_the_command_line_loads_exits_130_without_a_traceback(delay
 
 def test_ctrl_c_stops_the_emulator_and_keeps_its_log(tmp_path):
     log = tmp_path / "logs" / "emu.json"
-    proc = _dime("can", "emulate", "--log", str(log))
+    proc = _dime("can", "emulate", "--channel", "127.0.0.1:0", "--log", str(log))  # a free port: runs never collide
     _first_line(proc)  # the emulator is up
     time.sleep(1)
     proc.send_signal(signal.SIGINT)

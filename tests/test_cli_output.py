@@ -35,7 +35,7 @@ def commands(tmp: Path) -> dict[str, list[str]]:
         "calibrate": ["calibrate", "--source", "demo", "--yes", "--out", str(tmp / "me.json")],
         "can-info": ["can", "info", "--interface", "virtual"],
         "can-monitor": ["can", "monitor", "--interface", "virtual", "--demo", "--seconds", "0.3"],
-        "can-emulate": ["can", "emulate", "--seconds", "0.3"],
+        "can-emulate": ["can", "emulate", "--channel", "127.0.0.1:0", "--seconds", "0.3"],
         "can-hold": ["can", "hold", "--interface", "virtual", "--seconds", "0.3"],
         "eval": ["eval", "--policy", "scripted", "--task", "flip", "--trials", "1"],
         "train": ["train", "inn", "--task", "flip", "--demos", "1", "--out", str(tmp / "inn.npz")],

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -52,3 +54,24 @@ def test_bad_target_shape_is_rejected(ik: FingertipIK, hand) -> None:
         ik.solve(np.zeros((3, 3)), hand.home)
     with pytest.raises(ValueError, match=r"finite \(4, 3\)"):
         ik.solve(np.full((4, 3), np.nan), hand.home)
+
+
+def test_a_stalled_solve_stops_early_and_about_where_the_full_one_ends(ik: FingertipIK, hand) -> None:
+    plain = FingertipIK(hand, replace(ik.config, stall=0.0))  # the stall rule off: up to 20 iterations
+    rng = np.random.default_rng(5)
+    saved, seed = 0, hand.home.copy()
+    for _ in range(12):
+        q = rng.uniform(ik.lower, ik.upper)
+        push = rng.normal(size=(4, 3))
+        target = ik.fingertips(q) + 0.05 * push / np.linalg.norm(push, axis=1, keepdims=True)  # 5 cm out
+        fast, slow = ik.solve(target, seed), plain.solve(target, seed)
+        assert fast.iterations <= slow.iterations
+        # a stalled finger is left within a millimetre of where all the iterations leave it, reachable ones reached
+        assert np.all(fast.errors <= slow.errors + 1e-3)
+        assert np.all(fast.q >= ik.lower - 1e-12) and np.all(fast.q <= ik.upper + 1e-12)
+        saved += slow.iterations - fast.iterations
+        seed = slow.q
+    assert saved > 12 * 5  # it does stop early: on average by more than 5 iterations a solve
+    # Reachable targets are reached as before.
+    target = ik.fingertips(rng.uniform(ik.lower, ik.upper))
+    assert ik.solve(target, hand.home).error < 1e-3

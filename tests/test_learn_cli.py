@@ -140,6 +140,8 @@ def test_record_scripted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
                 "0.4",
                 "--gait",
                 "curl=0.8",  # its default: the episode is the same, and its metadata names the gait it ran
+                "--robot-image-quality",
+                "smooth",
                 "--out",
                 str(tmp_path),
             ]
@@ -150,11 +152,14 @@ def test_record_scripted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     (path,) = tmp_path.glob("flip-*.mcap")
     ep = Episode(path)
     assert ep.success and ep.meta["operator"] == "scripted" and ep.counts.get(S.TF, 0) == 0
-    assert json.loads(ep.meta["gait"]) == {"curl": 0.8}
+    assert json.loads(ep.meta["gait"]) == {"curl": 0.8} and ep.meta["robot_image_quality"] == "smooth"
     # success_time_s is rounded to the ms, so it may lie up to half a ms above the true time
     assert float(ep.outcome["duration_s"]) >= float(ep.outcome["success_time_s"]) + 0.4 - 5e-4 - 1e-9
     assert main(["record", "--task", "flip", "--source", "demo", "--tf-hz", "5", "--out", str(tmp_path)]) == 2
     assert "--tf-hz applies to --operator scripted only" in capsys.readouterr().err
+    bad = ["record", "--operator", "scripted", "--task", "flip", "--robot-image-quality", "glossy"]
+    assert main([*bad, "--out", str(tmp_path / "bad")]) == 2 and not (tmp_path / "bad").exists()
+    assert "--robot-image-quality: expected one of full, smooth, flat, got 'glossy'" in capsys.readouterr().err
 
 
 def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

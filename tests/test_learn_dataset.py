@@ -7,7 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dime_cli.episodes.reader import Episode
 from dime_cli.errors import DimeError
+from dime_cli.learn.benchmark import DATA_DIR
 from dime_cli.learn.dataset import Demonstrations, load_demonstrations
 from tests.learn_synthetic import demonstrations
 
@@ -36,10 +38,24 @@ def test_npz_round_trip(tmp_path: Path) -> None:
     back = load_demonstrations(tmp_path / "d.npz", "rotate")
     np.testing.assert_array_equal(back.states, demo.states)
     np.testing.assert_array_equal(back.images, demo.images)
+    assert back.image_quality == demo.image_quality == "full"  # synthetic arrays name no look: the legacy one
+    flat = Demonstrations(demo.task, demo.states, demo.actions, demo.episode, demo.images, "flat")
+    flat.save_npz(tmp_path / "flat.npz")
+    assert load_demonstrations(tmp_path / "flat.npz").image_quality == "flat"
+    assert flat.first(1).image_quality == flat.shifted(1).image_quality == "flat"
+    with pytest.raises(DimeError, match=r"image_quality: expected one of full, smooth, flat, got 'glossy'"):
+        Demonstrations(demo.task, demo.states, demo.actions, demo.episode, demo.images, "glossy")
     with pytest.raises(DimeError, match="the episodes are of task 'rotate', not 'flip'"):
         load_demonstrations(tmp_path / "d.npz", "flip")
     with pytest.raises(DimeError, match="expected a folder of .mcap episodes"):
         load_demonstrations(tmp_path / "nothing.txt")
+
+
+def test_episodes_from_before_the_look_was_recorded_have_the_full_look() -> None:
+    (first, *_) = sorted((DATA_DIR / "flip").glob("*.mcap"))  # the bundle: recorded before the key existed
+    assert "robot_image_quality" not in Episode(first).meta
+    old = load_demonstrations(first, "flip")
+    assert old.image_quality == "full" and old.images is not None and old.images.shape[1:] == (48, 48, 3)
 
 
 def test_bad_shapes() -> None:

@@ -5,12 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 
 from dime_cli.errors import DimeError
 from dime_cli.learn.benchmark import DATA_DIR
 from dime_cli.learn.dataset import load_demonstrations
 from dime_cli.learn.evaluate import VIDEO_AFTER_S, VIDEO_FPS, VIDEO_SIZE, evaluate, wilson_interval
+from dime_cli.learn.policy import Observation, Policy
+from dime_cli.learn.rollout import SimConfig, TaskSim
 from dime_cli.learn.train import train_policy
 
 
@@ -40,3 +43,49 @@ def test_inn_on_bundled_flip_and_task_refusal(tmp_path: Path) -> None:
     assert d["trials"] == 2 and 0 <= d["wilson95"][0] <= d["success_rate"] <= d["wilson95"][1]
     with pytest.raises(DimeError, match="trained for task 'flip' and refuses observations of task 'spin'"):
         evaluate(policy, "spin", trials=1)
+
+
+class _Watcher(Policy):
+    """Holds the fingertips where they are and keeps every robot image it is shown."""
+
+    kind = "watcher"
+
+    def __init__(self, look: str) -> None:
+        self.task, self.look, self.images = "rotate", look, []
+
+    @property
+    def image_size(self) -> int:
+        return 32
+
+    @property
+    def image_quality(self) -> str:
+        return self.look
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observation: Observation) -> np.ndarray:
+        self.images.append(observation.image)
+        return observation.fingertips
+
+    def save(self, path: Path) -> None:
+        raise NotImplementedError
+
+    @classmethod
+    def load(cls, path: Path) -> Policy:
+        raise NotImplementedError
+
+
+@pytest.mark.parametrize("look", ["flat", "full"])
+def test_evaluation_renders_the_look_the_policy_was_trained_on(look: str) -> None:
+    watcher = _Watcher(look)
+    evaluate(watcher, "rotate", trials=1, seed=4, options={"time_limit": 0.4})
+    sim = TaskSim("rotate", config=SimConfig(image_size=32, image_quality=look))
+    try:
+        first = sim.reset(4).image
+        assert first is not None
+        np.testing.assert_array_equal(watcher.images[0], first)
+        other = "full" if look == "flat" else "flat"
+        assert np.abs(sim.render(32, quality=other).astype(int) - first).max() > 40
+    finally:
+        sim.close()

@@ -86,6 +86,27 @@ def test_record_scripted_writes_episodes_the_learners_read(tmp_path: Path) -> No
     assert demo.n_episodes == 2 and demo.images is not None and demo.images.shape[1:] == (48, 48, 3)
     tr = ep.transitions()
     np.testing.assert_allclose(demo.states[: len(tr)], tr.states)
+    assert ep.meta["robot_image_quality"] == "full" == demo.image_quality
+
+
+def test_the_robot_images_look_is_recorded_and_one_look_is_learned(tmp_path: Path) -> None:
+    config = ScriptedRecordConfig(robot_image_size=32, joint_state_hz=30)
+    (flat,) = record_scripted("flip", 1, tmp_path / "flat", seed=2, config=replace(config, robot_image_quality="flat"))
+    (full,) = record_scripted("flip", 1, tmp_path / "full", seed=2, config=config)
+    a, b = load_demonstrations(flat.path, "flip"), load_demonstrations(full.path, "flip")
+    assert (a.image_quality, b.image_quality) == ("flat", "full")
+    # The look is the renderer's alone: the same transitions, other pixels.
+    np.testing.assert_array_equal(a.states, b.states)
+    np.testing.assert_array_equal(a.actions, b.actions)
+    assert a.images is not None and b.images is not None and np.abs(a.images.astype(int) - b.images).max() > 40
+    (tmp_path / "both").mkdir()
+    for look, summary in (("flat", flat), ("full", full)):  # both may have been named in the same second
+        summary.path.rename(tmp_path / "both" / f"{look}-{summary.path.name}")
+    with pytest.raises(DimeError, match=r"robot images of several looks \(flat, full: robot_image_quality\)"):
+        load_demonstrations(tmp_path / "both", "flip")
+    assert load_demonstrations(tmp_path / "both", "flip", images=False).n_episodes == 2  # a state learner reads both
+    with pytest.raises(ConfigError, match=r"^robot_image_quality: expected one of full, smooth, flat, got 'shiny'$"):
+        replace(config, robot_image_quality="shiny")
 
 
 def test_record_scripted_past_the_success_and_lean(tmp_path: Path) -> None:

@@ -35,6 +35,7 @@ def test_recorded_episode_has_every_stream_and_replays_exactly(tmp_path: Path) -
     assert 9 <= len(raw) <= 11 and 0 < len(kept) <= len(raw)  # 5 Hz, then the 2 cm filter
     images = list(ep.messages("/robot/image"))
     assert 9 <= len(images) <= 11  # the robot image at 5 Hz
+    assert ep.meta["robot_image_quality"] == "full"  # its render look, for the image policies that learn from it
     result = replay_episode(summaries[0].path, ReplayConfig(speed=0, headless=True))
     assert result.match and result.tip_error_max < 1e-6 and result.object_error_max < 1e-6
 
@@ -50,6 +51,7 @@ def test_real_time_recording_gets_every_control_step_from_the_control_process(tm
         assert 290 <= len(t) <= 320 and 0 <= t[0] < 0.05  # 300 Hz for 1 s, from the reset on
         assert np.allclose(np.diff(t), 1 / 300, atol=1e-6)  # not one step lost between the processes
         assert len(list(ep.messages("/object/pose"))) >= 25
+        assert ep.meta["robot_image_quality"] == ""  # no robot images, no look
 
 
 def test_keys_discard_then_save(tmp_path: Path) -> None:

@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from dime_cli.errors import DimeError
-from dime_cli.render import Renderer, VideoWriter, camera_names
+from dime_cli.errors import ConfigError, DimeError
+from dime_cli.render import RENDER_QUALITIES, Renderer, VideoWriter, camera_names
 from dime_cli.tasks import make_task
 from dime_cli.tasks.base import free_joint_qpos
 
@@ -78,3 +78,26 @@ def test_video_writer_rejects_bad_paths(tmp_path: Path) -> None:
         VideoWriter(tmp_path / "afile" / "x.mp4", 30, (32, 32))
     with pytest.raises(DimeError, match=r"^video frame rate must be > 0, got 0$"):
         VideoWriter(tmp_path / "x.mp4", 0, (32, 32))
+
+
+def test_the_flat_look_keeps_the_scene_and_drops_its_shadows(hand) -> None:
+    task = make_task("flip")
+    model = task.build(hand)
+    data = mujoco.MjData(model)
+    task.reset(data, seed=0)
+    frames = {}
+    for quality in RENDER_QUALITIES:
+        with Renderer(model, width=64, height=64, camera="side", quality=quality) as renderer:
+            frames[quality] = renderer.render(data).astype(int)
+            data.qpos[free_joint_qpos(model, "block_free").start + 1] = 5.0  # the block out of view
+            mujoco.mj_forward(model, data)
+            empty = renderer.render(data).astype(int)
+            task.reset(data, seed=0)
+        frames[quality + "-object"] = np.abs(frames[quality] - empty).sum(axis=2) > 40
+    # The looks differ (shadows, reflection, multisampling) ...
+    assert np.abs(frames["full"] - frames["flat"]).max() > 40
+    # ... but show the same object in the same place.
+    full, flat = frames["full-object"], frames["flat-object"]
+    assert full.sum() > 20 and (full & flat).sum() / (full | flat).sum() > 0.7
+    with pytest.raises(ConfigError, match=r"^quality: expected one of full, smooth, flat, got 'video'$"):
+        Renderer(model, camera="side", quality="video")

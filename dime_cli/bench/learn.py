@@ -1,5 +1,6 @@
 """``dime bench learn``: INN query latency against brute-force numpy, VINN encoder training and embedding speed,
-and rollout throughput of the runner with 1, 2 and N worker processes (ratios to one worker, the serial runner).
+rollout throughput of the runner with 1, 2 and N worker processes (ratios to one worker, the serial runner), and
+the image policies' robot image in the flat look against the full one.
 
 The synthetic states imitate demonstrations: many smooth random walks in 15-d (a demonstration is a trajectory),
 standardized as INN standardizes them. The baseline is the plain numpy scan a first implementation would write
@@ -78,7 +79,41 @@ def run(quick: bool = False) -> BenchReport:
     _rollouts(report, quick)
     _judged_on(report, quick)
     _byol(report, quick)
+    _robot_images(report, quick)
     return report
+
+
+def _robot_images(report: BenchReport, quick: bool) -> None:
+    """The learners' 48 px robot image (``side`` camera) in the cheaper looks against the full one (the bundle's),
+    interleaved on the same seeded states of each task."""
+    from dime_cli.learn.rollout import TaskSim
+
+    size, states, reps = 48, (2 if quick else 10), (2 if quick else 5)
+    looks = ("full", "smooth", "flat")
+    for task in ("flip", "spin", "rotate"):
+        sim = TaskSim(task)
+        try:
+            times: dict[str, list[float]] = {look: [] for look in looks}
+            for look in looks:  # warm-up: the GL contexts are made
+                sim.render(size, quality=look)
+            for seed in range(states):
+                sim.reset(seed)
+                for _ in range(reps):
+                    for look in looks:
+                        t0 = time.perf_counter()
+                        sim.render(size, quality=look)
+                        times[look].append(time.perf_counter() - t0)
+        finally:
+            sim.close()
+        ms = {look: float(np.median(times[look])) * 1e3 for look in looks}
+        for look, what in (("smooth", "multisampling only"), ("flat", "no shadow, reflection or multisampling")):
+            report.add(
+                f"{task} robot image, {size} px, {look} look ({what})",
+                ms[look],
+                "ms",
+                f"the full look ({ms['full']:.3g} ms)",
+                ms[look] / ms["full"],
+            )
 
 
 def _judged_on(report: BenchReport, quick: bool) -> None:

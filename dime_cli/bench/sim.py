@@ -72,6 +72,57 @@ def _ik_figures(report: BenchReport, controller: HandController, poses: list[np.
     report.add("IK solve, random jumps (median)", float(np.median(t)), "ms")
     report.add("IK solve, random jumps (p99)", float(np.percentile(t, 99)), "ms")
     report.add("IK iterations to 1 mm, random jumps (median)", float(np.median(iters)), "it")
+    _unreachable_figures(report, controller, poses)
+
+
+def _unreachable_figures(report: BenchReport, controller: HandController, poses: list[np.ndarray]) -> None:
+    """Targets out of reach, as a poorly trained learner sends them: each fingertip of a reachable pose moved 3-8 cm
+    in a random direction; each solved from the same start (the previous solution) with the stall rule and without
+    it (``IKConfig.stall = 0``: up to 20 iterations, stopping only when the iterate stops moving), interleaved."""
+    from dataclasses import replace
+
+    from dime_cli.control.ik import FingertipIK
+
+    ik = controller.ik
+    plain = FingertipIK(controller.desc, replace(ik.config, stall=0.0))
+    rng = np.random.default_rng(3)
+    spent: dict[str, list[float]] = {"stall": [], "plain": []}
+    iters: dict[str, list[int]] = {"stall": [], "plain": []}
+    farther = []
+    seed = controller.desc.home.copy()
+    for q in poses:
+        push = rng.normal(size=(len(ik.tasks), 3))
+        push *= rng.uniform(0.03, 0.08, size=(len(ik.tasks), 1)) / np.linalg.norm(push, axis=1, keepdims=True)
+        target = ik.fingertips(q) + push
+        out = {}
+        for name, solver in (("stall", ik), ("plain", plain)):
+            t0 = time.perf_counter()
+            out[name] = solver.solve(target, seed)
+            spent[name].append(time.perf_counter() - t0)
+            iters[name].append(out[name].iterations)
+        farther.append(float((out["stall"].errors - out["plain"].errors).max()))
+        seed = out["plain"].q
+    stall, plain_ms = (float(np.median(spent[k])) * 1e3 for k in ("stall", "plain"))
+    report.add(
+        "IK solve, targets 3-8 cm out of reach (median)",
+        stall,
+        "ms",
+        "the same solves without the stall rule",
+        stall / plain_ms,
+        "< 0.5x",
+        stall / plain_ms < 0.5,
+    )
+    report.add(
+        "IK out of reach: how much farther the stall rule leaves a fingertip (worst finger, p95)",
+        float(np.percentile(farther, 95)) * 1e3,
+        "mm",
+        goal="< 1 mm (under the tracking error)",
+        met=bool(np.percentile(farther, 95) < 1e-3),
+    )
+    report.notes.append(
+        f"out-of-reach targets: {np.mean(iters['stall']):.1f} iterations per solve with the stall rule, "
+        f"{np.mean(iters['plain']):.1f} without"
+    )
 
 
 def _loop_figures(report: BenchReport, loop: HandLoop, poses: list[np.ndarray], quick: bool) -> None:

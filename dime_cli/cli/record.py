@@ -33,6 +33,13 @@ def record(
     robot_image_size: int = typer.Option(
         128, "--robot-image-size", min=16, help="Side of the square robot image (pixels)."
     ),
+    robot_image_quality: str = typer.Option(
+        "full",
+        "--robot-image-quality",
+        help="Render look of the robot image: full (shadows, reflection, multisampling), smooth (multisampling "
+        "only; about 0.3x the cost on a CPU) or flat (none; about 0.16x). Written to the episode; an image policy "
+        "trained on it renders the same look. VINN learned less from smooth and flat images (docs/learning.md).",
+    ),
     joint_state_hz: float | None = typer.Option(
         None,
         "--joint-state-hz",
@@ -110,6 +117,9 @@ def record(
 
     if operator not in ("human", "scripted"):
         raise DimeError(f"--operator must be 'human' or 'scripted', got {operator!r}")
+    from dime_cli.render import check_quality
+
+    check_quality(robot_image_quality, "--robot-image-quality")
     config = o.teleop_config(
         source,
         task,
@@ -161,7 +171,11 @@ def record(
             out,
             seed,
             ScriptedRecordConfig(
-                robot_image_hz=robot_image_hz, robot_image_size=robot_image_size, max_seconds=max_seconds, **fields
+                robot_image_hz=robot_image_hz,
+                robot_image_size=robot_image_size,
+                robot_image_quality=robot_image_quality,
+                max_seconds=max_seconds,
+                **fields,
             ),
         )
         return
@@ -174,6 +188,7 @@ def record(
         operator=operator,
         robot_image_hz=robot_image_hz,
         robot_image_size=(robot_image_size, robot_image_size),
+        robot_image_quality=robot_image_quality,
         max_seconds=max_seconds,
     )
     record_episodes(config, rec)

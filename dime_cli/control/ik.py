@@ -24,6 +24,14 @@ class IKConfig:
     """Stop when every fingertip is within this distance of its target (m)."""
     max_iterations: int = 20
     """Most differential-IK iterations per solve."""
+    stall: float = 1e-5
+    """Stop when no finger still farther than ``tolerance`` from its target got closer by more than this (m) over
+    the last ``stall_iterations`` iterations: an unreachable target (a learner's, far outside the workspace) is
+    then as close as the solve gets it. Measured on the state BC policy's rotate targets (median 43 mm out of
+    reach, 78% of its solves ran all 20 iterations): 0.32x the iterations, the worst finger's fingertip within
+    0.9 mm (p99) of where the 20 iterations put it, under the controller's tracking error."""
+    stall_iterations: int = 2
+    """Iterations over which ``stall`` is judged."""
     dt: float = 0.05
     """Integration step of mink's differential IK (s); with gain 1 a step removes a fraction of the error."""
     position_cost: float = 1.0
@@ -109,6 +117,7 @@ class FingertipIK:
         errors = self._errors(targets)
         # Far outside the workspace a linearised step can overshoot: keep each finger's best pose seen.
         best_q, best_err = q.copy(), errors.copy()
+        history = [best_err.copy()]
         it = 0
         while it < c.max_iterations and best_err.max() > c.tolerance:
             vel = mink.solve_ik(self.configuration, tasks, c.dt, c.solver, damping=c.damping, limits=self.limits)
@@ -121,6 +130,11 @@ class FingertipIK:
                     best_q[sl], best_err[i] = q_now[sl], new_errors[i]
             if np.abs(new_errors - errors).max() < 1e-6:  # converged to the closest reachable pose
                 break
+            history.append(best_err.copy())
+            if len(history) > c.stall_iterations:
+                open_ = best_err > c.tolerance
+                if (history[-1 - c.stall_iterations] - best_err)[open_].max(initial=0.0) < c.stall:
+                    break  # stalled: no finger still out of tolerance gets closer
             errors = new_errors
         q = np.clip(best_q, self.lower, self.upper)
         return IKResult(q=q, iterations=it, error=float(best_err.max()), errors=best_err)

@@ -66,6 +66,8 @@ class EpisodeMeta:
     episode start on the backend's clock, i.e. backend time minus this."""
     start_time: datetime | None = None
     """Wall-clock start (UTC); now when None."""
+    robot_image_quality: str = ""
+    """Render look of the episode's robot images (``full``, ``smooth`` or ``flat``; '' when it has none)."""
     extra: dict[str, str] = field(default_factory=dict)
     """Further string key/values for the metadata record."""
 
@@ -96,6 +98,7 @@ class EpisodeMeta:
             "clock_origin_s": repr(float(self.clock_origin)),
             "source": self.source,
             "retargeter": self.retargeter,
+            "robot_image_quality": self.robot_image_quality,
         }
         return out | {str(k): str(v) for k, v in self.extra.items()}
 

@@ -372,6 +372,9 @@ EPISODE_KEYS = {
     "clock_origin_s": "backend time (s) at the episode start (simulated time for MuJoCo, monotonic for CAN)",
     "source": "frame source (camera index, video, landmark file) or policy",
     "retargeter": "retargeter used",
+    "robot_image_quality": "render look of /robot/image: full (shadows, reflection, multisampling), smooth "
+    "(multisampling only) or flat (none); "
+    "absent in episodes from before the key, whose images have the full look; '' when the episode has no images",
 }
 """Keys of the ``dime.episode`` metadata record (all values are strings, as MCAP requires)."""
 

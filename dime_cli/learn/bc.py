@@ -32,6 +32,7 @@ from dime_cli.learn.nets import (
 )
 from dime_cli.learn.policy import ACTION_DIM, POLICIES, STATE_DIM, Observation, Policy, read_npz, save_npz
 from dime_cli.learn.train import LEARNERS
+from dime_cli.render import LEGACY_ROBOT_IMAGE_QUALITY
 
 Progress = Callable[[int, float], None]
 """Called after each epoch with (epoch, mean training loss)."""
@@ -65,6 +66,9 @@ class BCConfig:
     """Visual BC: images are resized to this square size."""
     source_image_size: int = 128
     """Visual BC: side of the recorded robot images (set from the demonstrations); evaluation renders at it."""
+    source_image_quality: str = LEGACY_ROBOT_IMAGE_QUALITY
+    """Visual BC: render look of the recorded robot images (set from the demonstrations; ``full`` in files from
+    before the field); evaluation renders this look."""
     seed: int = 0
     """Seed of initialisation, minibatch order and noise."""
 
@@ -257,6 +261,11 @@ class VisualBCPolicy(_ChunkedPolicy):
         """The side of the images it was trained on."""
         return int(self.config.source_image_size)
 
+    @property
+    def image_quality(self) -> str:
+        """The look of the images it was trained on."""
+        return self.config.source_image_quality
+
     def __init__(self, task: str, config: BCConfig, a_scale: _Scaler) -> None:
         self.task, self.config, self.a_scale = task, config, a_scale
         self.net = _VisualNet(config)
@@ -273,6 +282,7 @@ class VisualBCPolicy(_ChunkedPolicy):
             raise ConfigError(f"visual BC needs robot images; the '{demos.task}' demonstrations have none")
         config = config or BCConfig(epochs=30)
         config.source_image_size = int(demos.images.shape[1])
+        config.source_image_quality = demos.image_quality
         seed_everything(config.seed)  # the initial weights are the seed's, whatever the process ran before
         policy = cls(demos.task, config, _Scaler.fit(demos.actions, config.normalize))
         a = policy.a_scale

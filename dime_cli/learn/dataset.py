@@ -14,6 +14,7 @@ import numpy as np
 
 from dime_cli.errors import DimeError
 from dime_cli.learn.policy import ACTION_DIM, STATE_DIM
+from dime_cli.render import LEGACY_ROBOT_IMAGE_QUALITY, check_quality
 
 
 @dataclass
@@ -30,6 +31,8 @@ class Demonstrations:
     """(N,) int: which episode (0-based, in file order) each transition belongs to."""
     images: np.ndarray | None = None
     """(N, H, W, 3) uint8 RGB robot images, or None."""
+    image_quality: str = LEGACY_ROBOT_IMAGE_QUALITY
+    """Render look of the images (the episodes' ``robot_image_quality``; ``full`` for sets from before it)."""
 
     def __post_init__(self) -> None:
         n = len(self.states)
@@ -40,6 +43,7 @@ class Demonstrations:
             )
         if self.images is not None and len(self.images) != n:
             raise DimeError(f"demonstrations of '{self.task}': {len(self.images)} images for {n} transitions")
+        check_quality(self.image_quality, f"demonstrations of '{self.task}': image_quality")
 
     @property
     def n_episodes(self) -> int:
@@ -52,7 +56,9 @@ class Demonstrations:
             raise DimeError(f"asked for {n_episodes} demonstrations of '{self.task}', only {self.n_episodes} exist")
         keep = self.episode < n_episodes
         images = None if self.images is None else self.images[keep]
-        return Demonstrations(self.task, self.states[keep], self.actions[keep], self.episode[keep], images)
+        return Demonstrations(
+            self.task, self.states[keep], self.actions[keep], self.episode[keep], images, self.image_quality
+        )
 
     def shifted(self, steps: int) -> Demonstrations:
         """Each state paired with the action recorded ``steps`` transitions later (the episode's last one at its end).
@@ -69,7 +75,7 @@ class Demonstrations:
         for sl in self.episode_slices():
             idx = np.arange(sl.start, sl.stop)
             actions[idx] = self.actions[np.minimum(idx + steps, sl.stop - 1)]
-        return Demonstrations(self.task, self.states, actions, self.episode, self.images)
+        return Demonstrations(self.task, self.states, actions, self.episode, self.images, self.image_quality)
 
     def episode_slices(self) -> list[slice]:
         """One slice per episode into the arrays."""
@@ -78,23 +84,32 @@ class Demonstrations:
         return [slice(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
 
     def save_npz(self, path: Path) -> None:
-        """Write the arrays (and the task name) to one compressed .npz."""
-        extra = {} if self.images is None else {"images": self.images}
+        """Write the arrays (and the task name, and the images' look with the images) to one compressed .npz."""
+        extra = {} if self.images is None else {"images": self.images, "image_quality": np.array(self.image_quality)}
         np.savez_compressed(
             path, task=np.array(self.task), states=self.states, actions=self.actions, episode=self.episode, **extra
         )
 
 
 def from_arrays(
-    task: str, states: list[np.ndarray], actions: list[np.ndarray], images: list[np.ndarray | None] | None = None
+    task: str,
+    states: list[np.ndarray],
+    actions: list[np.ndarray],
+    images: list[np.ndarray | None] | None = None,
+    image_quality: str = LEGACY_ROBOT_IMAGE_QUALITY,
 ) -> Demonstrations:
-    """Concatenate per-episode arrays into one :class:`Demonstrations`."""
+    """Concatenate per-episode arrays into one :class:`Demonstrations` (``image_quality``: the images' look)."""
     episode = np.concatenate([np.full(len(s), i, dtype=np.int64) for i, s in enumerate(states)])
     imgs = None
     if images is not None and all(im is not None and len(im) for im in images):
         imgs = np.concatenate(images)  # type: ignore[arg-type]
     return Demonstrations(
-        task, np.concatenate(states).astype(np.float64), np.concatenate(actions).astype(np.float64), episode, imgs
+        task,
+        np.concatenate(states).astype(np.float64),
+        np.concatenate(actions).astype(np.float64),
+        episode,
+        imgs,
+        image_quality,
     )
 
 
@@ -119,6 +134,7 @@ def _load_npz(path: Path, images: bool) -> Demonstrations:
                 z["actions"],
                 z["episode"],
                 z["images"] if images and "images" in z.files else None,
+                str(z["image_quality"]) if "image_quality" in z.files else LEGACY_ROBOT_IMAGE_QUALITY,
             )
     except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
         raise DimeError(f"{path}: not a readable .npz archive ({type(exc).__name__})") from None

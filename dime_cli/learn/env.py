@@ -3,9 +3,9 @@
 ``dime/Flip-v0``, ``dime/Spin-v0``, ``dime/Rotate-v0`` (90 degrees) and ``dime/Rotate180-v0``: the action is the
 12-d fingertip targets (index, middle, ring, thumb; wrist frame, m), applied through the same IK and 300 Hz PD +
 gravity-compensation controller as teleoperation, at ``action_hz`` (5 Hz as recorded, or 30 Hz as streamed); the
-observation is the paper's 15-d state (float32), or a dict with the robot image as well when ``image_size`` > 0.
-The reward is the task's dense reward (named terms in ``info['terms']``); an episode terminates on success or a
-drop and is truncated at the task's time limit.
+observation is the paper's 15-d state (float32), or a dict with the robot image as well when ``image_size`` > 0
+(rendered in ``image_quality``'s look). The reward is the task's dense reward (named terms in ``info['terms']``);
+an episode terminates on success or a drop and is truncated at the task's time limit.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import numpy as np
 
 from dime_cli.learn.extra import require
 from dime_cli.learn.rollout import SimConfig, TaskSim
+from dime_cli.render import ROBOT_IMAGE_QUALITY
 
 gym = require("gymnasium")
 spaces = gym.spaces
@@ -57,11 +58,14 @@ class DimeTaskEnv(gym.Env):
         task_options: dict[str, Any] | None = None,
         action_hz: float = 5.0,
         image_size: int = 0,
+        image_quality: str = ROBOT_IMAGE_QUALITY,
         render_mode: str | None = None,
         render_size: int = 240,
         normalized_actions: bool = True,
     ) -> None:
-        self.sim = TaskSim(task, task_options, SimConfig(action_hz=action_hz, image_size=image_size))
+        self.sim = TaskSim(
+            task, task_options, SimConfig(action_hz=action_hz, image_size=image_size, image_quality=image_quality)
+        )
         self.render_mode, self.render_size = render_mode, render_size
         self.normalized_actions = normalized_actions
         self.metadata = {**self.metadata, "render_fps": int(round(action_hz))}

@@ -14,6 +14,7 @@ from dime_cli.episodes.messages import image_bytes
 from dime_cli.episodes.reader import Episode
 from dime_cli.errors import DimeError
 from dime_cli.learn.dataset import Demonstrations, from_arrays
+from dime_cli.render import LEGACY_ROBOT_IMAGE_QUALITY
 
 
 def robot_images(episode: Episode, stamps: np.ndarray) -> np.ndarray | None:
@@ -46,8 +47,16 @@ def read_episode_folder(
         raise DimeError(f"{path}: episodes of several tasks ({', '.join(sorted(tasks))}); give one task's folder")
     keep = [i for i, tr in enumerate(transitions) if len(tr)]
     imgs = None
+    looks = {episodes[i].meta.get("robot_image_quality") or LEGACY_ROBOT_IMAGE_QUALITY for i in keep}
     if images:
         imgs = [robot_images(episodes[i], transitions[i].robot_image_time) for i in keep]
         if any(im is None for im in imgs):
             imgs = None
-    return from_arrays(tasks.pop(), [transitions[i].states for i in keep], [transitions[i].actions for i in keep], imgs)  # type: ignore[arg-type]
+        elif len(looks) > 1:
+            raise DimeError(
+                f"{path}: robot images of several looks ({', '.join(sorted(looks))}: robot_image_quality); an image "
+                "policy learns one look, give one look's episodes"
+            )
+    look = looks.pop() if len(looks) == 1 else LEGACY_ROBOT_IMAGE_QUALITY
+    states = [transitions[i].states for i in keep]
+    return from_arrays(tasks.pop(), states, [transitions[i].actions for i in keep], imgs, look)  # type: ignore[arg-type]

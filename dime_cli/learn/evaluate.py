@@ -162,7 +162,12 @@ def evaluate(
     if trials < 1:
         raise DimeError(f"--trials: expected at least 1, got {trials}")
     config = SimConfig(
-        action_hz=action_hz, image_size=policy_image_size(policy), stream_hz=stream_hz, ramp=ramp, privileged=privileged
+        action_hz=action_hz,
+        image_size=policy_image_size(policy),
+        image_quality=policy.image_quality,
+        stream_hz=stream_hz,
+        ramp=ramp,
+        privileged=privileged,
     )
     sim = TaskSim(task, options, config)
     goals = tuple(dict(g) for g in also)

@@ -19,6 +19,7 @@ import numpy as np
 from dime_cli.errors import ConfigError, DimeError
 from dime_cli.outputs import output_folder
 from dime_cli.registry import Registry
+from dime_cli.render import ROBOT_IMAGE_QUALITY
 
 STATE_DIM = 15
 """The paper's state: 4 fingertips (index, middle, ring, thumb; x, y, z) then the object position, wrist frame (m)."""
@@ -69,6 +70,12 @@ class Policy(ABC):
     def image_size(self) -> int:
         """Side of the square robot image the policy observes (pixels); 0: it observes the state only."""
         return 0
+
+    @property
+    def image_quality(self) -> str:
+        """Render look of the robot image the policy observes (:data:`~dime_cli.render.RENDER_QUALITIES`): an
+        image policy's is the look of the images it was trained on."""
+        return ROBOT_IMAGE_QUALITY
 
     @abstractmethod
     def reset(self) -> None:

@@ -25,6 +25,7 @@ from dime_cli.learn.rollout import SimConfig, TaskSim
 from dime_cli.learn.scripted import ScriptedPolicy, gait_params
 from dime_cli.outputs import output_folder
 from dime_cli.rates import CONTROL_HZ, TARGET_HZ, TRANSITION_HZ, steps_per
+from dime_cli.render import ROBOT_IMAGE_QUALITY, check_quality
 
 
 @dataclass
@@ -40,6 +41,9 @@ class ScriptedRecordConfig:
     most of each image, so quality hardly changes how a learner sees it)."""
     robot_image_size: int = 128
     """Side of the square robot image (pixels), as ``dime record`` renders it."""
+    robot_image_quality: str = ROBOT_IMAGE_QUALITY
+    """Render look of the robot images (``full``, ``smooth`` or ``flat``: :data:`~dime_cli.render.RENDER_QUALITIES`),
+    written to each episode's metadata as ``robot_image_quality``."""
     joint_state_hz: float = CONTROL_HZ
     """Rate of the logged joint states (the control rate; lower it for small bundled sets)."""
     state_hz: float | None = None
@@ -69,6 +73,9 @@ class ScriptedRecordConfig:
     """The operator observes, and ``/object/pose`` logs, the object's exact position instead of the tracker's
     report (an ablation; the determinism test compares a replay's object with it)."""
 
+    def __post_init__(self) -> None:
+        check_quality(self.robot_image_quality, "robot_image_quality")
+
 
 Progress = Callable[[int, EpisodeSummary], None]
 """Called after each episode with (index, summary)."""
@@ -87,7 +94,11 @@ def record_scripted(
     config = config or ScriptedRecordConfig()
     gait_params(task, config.gait)  # bad parameters fail before the folder is made
     out = output_folder(out)
-    sim = TaskSim(task, options, SimConfig(action_hz=config.rate_hz, privileged=config.privileged))
+    sim = TaskSim(
+        task,
+        options,
+        SimConfig(action_hz=config.rate_hz, privileged=config.privileged, image_quality=config.robot_image_quality),
+    )
     summaries: list[EpisodeSummary] = []
     tries = 3 * count if config.successes_only else count
     try:
@@ -126,6 +137,7 @@ def _record_one(sim: TaskSim, seed: int, out: Path, config: ScriptedRecordConfig
         source=f"scripted:{sim.task_name}",
         retargeter="scripted",
         clock_origin=origin,
+        robot_image_quality=config.robot_image_quality if config.robot_image_hz > 0 else "",
         extra={"gait": json.dumps(config.gait, sort_keys=True)} if config.gait else {},
     )
     writing = WriterConfig(
@@ -155,7 +167,7 @@ def _record_one(sim: TaskSim, seed: int, out: Path, config: ScriptedRecordConfig
                 _log_frame(writer, sim, t, obs.object_position)
             if config.robot_image_hz > 0 and t >= next_image - 1e-9:
                 next_image = t + 1.0 / config.robot_image_hz
-                rgb = sim.render(config.robot_image_size)
+                rgb = sim.render(config.robot_image_size, quality=sim.sim_config.image_quality)
                 writer.log_robot_image(t, encode_jpeg(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), config.jpeg_quality))
             targets = policy.act(obs)
             writer.log_targets(t, targets)

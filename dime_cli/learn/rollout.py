@@ -17,6 +17,7 @@ from dime_cli.errors import ConfigError
 from dime_cli.learn.policy import Observation
 from dime_cli.loop.core import HandLoop, LoopConfig
 from dime_cli.rates import CONTROL_HZ, SETTLE_S, TARGET_HZ, TRANSITION_HZ
+from dime_cli.render import ROBOT_IMAGE_QUALITY, check_quality
 from dime_cli.tasks import Task, TaskStatus, make_task
 from dime_cli.tasks.tracker import ObjectTracker, TrackerConfig
 
@@ -41,6 +42,9 @@ class SimConfig:
     whole period; smaller: sooner, then held)."""
     camera: str = "side"
     """Scene camera for robot images (``dime record`` renders its robot images from ``side``)."""
+    image_quality: str = ROBOT_IMAGE_QUALITY
+    """Render look of the robot images (:data:`~dime_cli.render.RENDER_QUALITIES`): an image policy observes the
+    look it was trained on (``Policy.image_quality``)."""
     privileged: bool = False
     """Observe the object's exact position (an ablation); False: through the :class:`ObjectTracker`, as a real
     set-up would (noise, dropouts, latency)."""
@@ -52,6 +56,7 @@ class SimConfig:
             raise ConfigError(f"action_hz: expected a rate in (0, {CONTROL_HZ:g}] Hz, got {self.action_hz}")
         if self.image_size < 0:
             raise ConfigError(f"image_size: expected >= 0 pixels, got {self.image_size}")
+        check_quality(self.image_quality, "image_quality")
 
     def loop_config(self, task: str, options: dict[str, Any]) -> LoopConfig:
         """The stepping core's config for ``task`` on the simulated hand."""
@@ -103,7 +108,7 @@ class TaskSim(HandLoop):
         return Observation(
             self.state(),
             self.task_name,
-            self.render(size) if size else None,
+            self.render(size, quality=self.sim_config.image_quality) if size else None,
             self.backend.read().q.copy(),  # the scene's hand: the loop runs on the simulated backend
             self.data.xquat[self.task.body_id].copy(),
             None if self.controller.q_goal is None else self.controller.q_goal.copy(),

@@ -23,6 +23,7 @@ from dime_cli.learn.knn_index import BruteForceIndex
 from dime_cli.learn.nets import ConvEncoder, load_state_arrays, state_dict_arrays
 from dime_cli.learn.policy import POLICIES, Observation, Policy, read_npz, save_npz
 from dime_cli.learn.train import LEARNERS, Progress
+from dime_cli.render import LEGACY_ROBOT_IMAGE_QUALITY
 
 
 @dataclass
@@ -39,6 +40,9 @@ class VINNConfig:
     """The encoder and its self-supervised training."""
     source_image_size: int = 128
     """Side of the recorded robot images (set from the demonstrations); evaluation renders at this size."""
+    source_image_quality: str = LEGACY_ROBOT_IMAGE_QUALITY
+    """Render look of the recorded robot images (set from the demonstrations; ``full`` in files from before the
+    field); evaluation renders this look."""
 
     def __post_init__(self) -> None:
         if isinstance(self.byol, dict):
@@ -67,6 +71,11 @@ class VINNPolicy(Policy):
         """The side of the images it was trained on."""
         return int(self.config.source_image_size)
 
+    @property
+    def image_quality(self) -> str:
+        """The look of the images it was trained on."""
+        return self.config.source_image_quality
+
     def __init__(
         self,
         task: str,
@@ -93,6 +102,7 @@ class VINNPolicy(Policy):
             raise ConfigError(f"VINN needs robot images; the '{demos.task}' demonstrations have none")
         config = config or VINNConfig()
         config.source_image_size = int(demos.images.shape[1])
+        config.source_image_quality = demos.image_quality
         encoder, losses = train_byol(demos.images, config.byol, progress)
         emb = embed(encoder, demos.images, config.byol.image_size)
         policy = cls(demos.task, encoder, emb, demos.actions.copy(), config, _nn_scale(emb))

@@ -134,7 +134,7 @@ class HandLoop:
         self.last_status: TaskStatus | None = None
         """The task's status after the last reset, step or action."""
         self._last_targets: np.ndarray | None = None
-        self._renderers: dict[tuple[int, int, str], Renderer] = {}
+        self._renderers: dict[tuple[int, int, str, str], Renderer] = {}
         if backend is None:
             backend = self._open(c)
         self.backend = backend
@@ -294,13 +294,16 @@ class HandLoop:
             raise DimeError("the loop has no task scene: there is no object")
         return self.task.object_position(self.data)
 
-    def render(self, width: int, height: int | None = None, camera: str | None = None) -> np.ndarray:
-        """An RGB image (height, width, 3) of the scene from a scene camera (default: the config's)."""
+    def render(
+        self, width: int, height: int | None = None, camera: str | None = None, quality: str = "full"
+    ) -> np.ndarray:
+        """An RGB image (height, width, 3) of the scene from a scene camera (default: the config's) with a
+        render ``quality`` (:data:`~dime_cli.render.RENDER_QUALITIES`)."""
         from dime_cli.render import Renderer
 
-        key = (width, height or width, camera or self.config.camera)
+        key = (width, height or width, camera or self.config.camera, quality)
         if key not in self._renderers:
-            self._renderers[key] = Renderer(self.model, key[0], key[1], camera=key[2])
+            self._renderers[key] = Renderer(self.model, key[0], key[1], camera=key[2], quality=quality)
         with self.lock:
             return self._renderers[key].render(self.data).copy()
 

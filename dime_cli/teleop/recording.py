@@ -34,7 +34,7 @@ from dime_cli.episodes.writer import EpisodeWriter
 from dime_cli.errors import DimeError, SafetyError
 from dime_cli.outputs import output_folder
 from dime_cli.rates import TARGET_HZ
-from dime_cli.render import Renderer, has_display
+from dime_cli.render import ROBOT_IMAGE_QUALITY, Renderer, check_quality, has_display
 from dime_cli.teleop.keys import DISCARD, HINT, QUIT, SAVE, START, KeyReader
 from dime_cli.teleop.session import FrameResult, TeleopConfig, TeleopSession
 from dime_cli.teleop.status import render_panel
@@ -58,10 +58,15 @@ class RecordConfig:
     """Rate of the rendered robot image (the paper records it with each 5 Hz transition)."""
     robot_image_size: tuple[int, int] = (128, 128)
     """Size (width, height) of the robot image."""
+    robot_image_quality: str = ROBOT_IMAGE_QUALITY
+    """Render look of the robot image (``full``, ``smooth`` or ``flat``), written to the episode's metadata."""
     camera_jpeg_quality: int = 80
     """JPEG quality of the stored camera frames."""
     max_seconds: float | None = None
     """End an episode after this long (backend time); None: the task's own time limit."""
+
+    def __post_init__(self) -> None:
+        check_quality(self.robot_image_quality, "robot_image_quality")
 
 
 class EpisodeLogger:
@@ -71,7 +76,9 @@ class EpisodeLogger:
         self.session, self.recorder, self.config = session, recorder, config
         self.origin = session.reset_stamp  # episode time 0: the seeded reset it starts from
         self.renderer = (
-            Renderer(session.model, *config.robot_image_size, camera="side") if config.robot_image_hz > 0 else None
+            Renderer(session.model, *config.robot_image_size, camera="side", quality=config.robot_image_quality)
+            if config.robot_image_hz > 0
+            else None
         )
         self._next_image = 0.0
 
@@ -148,6 +155,7 @@ def _meta(session: TeleopSession, config: RecordConfig, seed: int) -> EpisodeMet
         source=tc.source,
         retargeter=tc.retargeter,
         clock_origin=session.reset_stamp,
+        robot_image_quality=config.robot_image_quality if config.robot_image_hz > 0 else "",
     )
 
 
