@@ -58,7 +58,10 @@ def check_video_path(path: str | Path) -> Path:
     return output_file(path)
 
 
-RENDER_QUALITIES = ("full", "smooth", "flat")
+_LOOKS = {"full": (True, True), "smooth": (False, True), "flat": (False, False)}
+"""Each render look: (shadows and the floor's reflection, the model's multisampling)."""
+
+RENDER_QUALITIES = tuple(_LOOKS)
 """``full``: shadows, reflections and the model's multisampling; ``smooth``: multisampling only; ``flat``: none of
 them (7x cheaper than full on a CPU)."""
 
@@ -111,12 +114,12 @@ class Renderer:
             raise DimeError(f"render size must be at least 16x16 pixels, got {width}x{height}")
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
             raise DimeError(f"the scene has no camera '{camera}' (cameras: {', '.join(camera_names(model))})")
-        check_quality(quality)
+        self._shadows, multisampled = _LOOKS[check_quality(quality)]
         # The offscreen buffer must hold the frame; growing it on the compiled model is allowed.
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         samples = model.vis.quality.offsamples
-        if quality == "flat":  # read when the context is made: no multisampled buffer for this renderer
+        if not multisampled:  # read when the context is made: no multisampled buffer for this renderer
             model.vis.quality.offsamples = 0
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
@@ -138,7 +141,7 @@ class Renderer:
     def update(self, data: mujoco.MjData, decorate: Callable[[mujoco.MjvScene], None] | None = None) -> None:
         """Copy the scene out of ``data`` (fast; hold the simulation's lock for this part only)."""
         self._renderer.update_scene(data, camera=self.camera)
-        if self.quality in ("flat", "smooth"):
+        if not self._shadows:
             flags = self._renderer.scene.flags
             flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
             flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0

@@ -101,11 +101,6 @@ class EvalResult:
         }
 
 
-def policy_image_size(policy: Policy) -> int:
-    """Side of the robot image a policy needs (0 for state-only policies): ``Policy.image_size``."""
-    return policy.image_size
-
-
 def make_policy(
     spec: str,
     task: str,
@@ -163,7 +158,7 @@ def evaluate(
         raise DimeError(f"--trials: expected at least 1, got {trials}")
     config = SimConfig(
         action_hz=action_hz,
-        image_size=policy_image_size(policy),
+        image_size=policy.image_size,
         image_quality=policy.image_quality,
         stream_hz=stream_hz,
         ramp=ramp,
