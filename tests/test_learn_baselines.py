@@ -72,9 +72,9 @@ SEEDS = 9000
 REPLAY_TRIALS = {"spin": 4, "rotate": 2}
 """Tasks on which open-loop replay of demonstration 0 is asserted to fail too, and on how many seeds from
 ``SEEDS`` (the scripted operator succeeds on the same ones): on spin the knob's start puts demonstration 0's strokes
-beside the pegs, and its stop at the goal is that of a knob started elsewhere. On rotate replay still solves 7 of the 20
-seeds 9000-9019 (with the 30 bundled demonstrations), though not these two (it turns the cube 69 and 19
-degrees in 30 s there)."""
+beside the pegs, and they leave the knob at demonstration 0's goal, not at the one this reset drew. On rotate replay
+still solves 7 of the 20 seeds 9000-9019 (with the 30 bundled demonstrations), though not these two (it turns the
+cube 69 and 19 degrees in 30 s there)."""
 
 
 @pytest.mark.parametrize("task", list(LIMITS))

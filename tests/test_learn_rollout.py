@@ -37,7 +37,8 @@ def test_hold_without_streaming() -> None:
 
 
 def test_stop_on_done_ends_the_step_at_the_success_or_runs_on() -> None:
-    sim = TaskSim("spin", {"target_angle_deg": 3.0, "tolerance_deg": 1.0, "hold_s": 0.0}, SimConfig(action_hz=5.0))
+    options = {"target_angle_deg": 3.0, "target_noise_deg": 0.0, "tolerance_deg": 1.0, "hold_s": 0.0}
+    sim = TaskSim("spin", options, SimConfig(action_hz=5.0))
     obs = sim.reset(0)
     seen: list[float] = []
     sim.state_hooks.append(lambda state: seen.append(state.stamp))

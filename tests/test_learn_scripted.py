@@ -24,6 +24,16 @@ def test_scripted_operator_succeeds(task: str) -> None:
     assert result.successes == 2, result.to_dict()
 
 
+@pytest.mark.parametrize("goal_deg", [92.0, 148.0])
+def test_spin_operator_stops_at_the_goal_the_state_tells(goal_deg: float) -> None:
+    # The gait is not told the goal: it reads it from the observed vector (through the tracker's noise), so the
+    # ends of the drawn range work as the middle does.
+    options = {"target_angle_deg": goal_deg, "target_noise_deg": 0.0}
+    result = evaluate(ScriptedPolicy("spin", 30.0), "spin", 2, 0, options, action_hz=30.0)
+    assert result.successes == 2, result.to_dict()
+    assert all(abs(t.angle_deg - goal_deg) <= 5.0 for t in result.trials)
+
+
 def test_spin_gait_survives_5hz_actions_streamed_linearly() -> None:
     # How the learners act (5 Hz, targets streamed at 30 Hz between actions): the gait's corners lie on the 5 Hz
     # grid, so 5 Hz samples of it are the same path. (The earlier sweeping gait scored 0/5 here.)
@@ -31,11 +41,11 @@ def test_spin_gait_survives_5hz_actions_streamed_linearly() -> None:
     assert result.successes == 2, result.to_dict()
 
 
-def _spin_observation(knob_deg: float, turned_deg: float = 0.0) -> Observation:
-    """The state of a knob at ``knob_deg`` that has turned ``turned_deg`` of its 120 since the reset: the hub plus
-    the vector from the marked prong's goal point to its tip (``SpinTask.object_position``)."""
+def _spin_observation(knob_deg: float, turned_deg: float = 0.0, goal_deg: float = 120.0) -> Observation:
+    """The state of a knob at ``knob_deg`` that has turned ``turned_deg`` of its ``goal_deg`` since the reset: the
+    hub plus the vector from the marked prong's goal point to its tip (``SpinTask.object_position``)."""
     tips = np.array([[0.116, -0.054, 0.06], [0.118, 0.0, 0.06], [0.116, 0.054, 0.06], [-0.043, -0.092, 0.106]])
-    a, g = np.radians(knob_deg), np.radians(knob_deg - turned_deg + 120.0)
+    a, g = np.radians(knob_deg), np.radians(knob_deg - turned_deg + goal_deg)
     arm = 0.045 * np.array([np.cos(a) - np.cos(g), np.sin(a) - np.sin(g)])
     return Observation(np.r_[tips.ravel(), 0.08 + arm[0], arm[1], 0.115], "spin")
 
@@ -155,18 +165,23 @@ def test_scripted_policy_file_and_errors(tmp_path: Path) -> None:
     }
 
 
-@pytest.mark.parametrize(("turned_deg", "final"), [(0.0, False), (90.0, True)])
-def test_spin_gait_stops_the_knob_at_its_goal_with_a_lower_stroke(turned_deg: float, final: bool) -> None:
+@pytest.mark.parametrize(
+    ("turned_deg", "goal_deg", "final"), [(0.0, 120.0, False), (90.0, 120.0, True), (60.0, 95.0, True)]
+)
+def test_spin_gait_stops_the_knob_at_its_goal_with_a_lower_stroke(
+    turned_deg: float, goal_deg: float, final: bool
+) -> None:
     # The knob at 100 degrees (pegs at 100, 220, 340): the stroke rises behind the peg at 220. 120 degrees short of
-    # the goal it pushes on to the end of reach; 30 degrees short it stops lead_deg before the peg meets the goal,
-    # and runs lower on the pegs, so a nearest neighbour tells the two apart.
+    # the goal it pushes on to the end of reach; 30 or 35 degrees short it stops lead_deg before the peg meets the
+    # goal, and runs lower on the pegs, so a nearest neighbour tells the two apart. The gait reads the goal (each
+    # reset draws its own) from the first observation's vector.
     d = gait_defaults("spin")
     policy = ScriptedPolicy("spin", 5.0)
-    policy.act(_spin_observation(100.0 - turned_deg))  # the first observation: the knob 120 degrees from its goal
-    middle = np.array([policy.act(_spin_observation(100.0, turned_deg))[1] for _ in range(14)])
+    policy.act(_spin_observation(100.0 - turned_deg, 0.0, goal_deg))  # the first observation, at the reset
+    middle = np.array([policy.act(_spin_observation(100.0, turned_deg, goal_deg))[1] for _ in range(14)])
     up = np.flatnonzero(middle[:, 2] > 0.08)
     high = middle[up[: np.argmax(np.diff(np.r_[up, 99]) > 1) + 1]]  # the first stroke
     assert _hub_angle(high[0]) == pytest.approx(220.0 - d["behind_deg"])
-    end = 220.0 + (120.0 - turned_deg) - d["lead_deg"] if final else d["end_deg"]
+    end = 220.0 + (goal_deg - turned_deg) - d["lead_deg"] if final else d["end_deg"]
     assert _hub_angle(high[-1]) == pytest.approx(end)
     np.testing.assert_allclose(high[:, 2], d["push_z"] - (d["final_drop"] if final else 0.0))

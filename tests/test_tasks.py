@@ -164,6 +164,30 @@ def test_spin_reset_stays_within_its_bounds(hand) -> None:
     assert c.friction_range[0] <= model.dof_frictionloss[task.hinge_dof] <= c.friction_range[1]
     assert c.damping_range[0] <= model.dof_damping[task.hinge_dof] <= c.damping_range[1]
     assert abs(model.body_pos[task.body_id, 2] - c.knob_position[2]) <= c.height_noise
+    goals = []
+    for seed in range(25):
+        task.reset(data, seed)
+        goals.append(math.degrees(task.target_angle()))
+    assert max(abs(g - c.target_angle_deg) for g in goals) <= c.target_noise_deg
+    assert np.ptp(goals) > c.target_noise_deg  # goals are drawn across the range
+    task.reset(data, 3)
+    again = math.degrees(task.target_angle())
+    task.reset(data, 4)
+    assert math.degrees(task.target_angle()) != again
+    task.reset(data, 3)
+    assert math.degrees(task.target_angle()) == again  # a seed draws its goal again
+
+
+def test_spin_goal_is_drawn_last_so_a_seed_keeps_its_start(hand) -> None:
+    # Drawing the goal after the knob's start, hinge and height leaves those what the seed drew with one goal.
+    one, one_model, a = _built("spin", hand, target_noise_deg=0.0)
+    drawn, drawn_model, b = _built("spin", hand)
+    one.reset(a, seed=11)
+    drawn.reset(b, seed=11)
+    np.testing.assert_array_equal(a.qpos, b.qpos)
+    assert one_model.dof_damping[one.hinge_dof] == drawn_model.dof_damping[drawn.hinge_dof]
+    assert one.target_angle() == pytest.approx(math.radians(120.0))
+    assert drawn.target_angle() != one.target_angle()
 
 
 # ---- rotate: the cube at 89 and 91 degrees ----
@@ -258,6 +282,21 @@ def test_success_must_hold_for_hold_s_without_a_break(hand) -> None:
     data.time += 1.0
     status = _turn_cube(task, model, data, 2.0)
     assert status.holding and not status.success  # the hold starts again
+
+
+def test_spin_holds_its_goal_longer_than_the_rest_between_two_strokes(hand) -> None:
+    # The knob rests 0.6-0.8 s between two strokes: a knob resting that long at the goal is no success yet.
+    task = make_task("spin")
+    model = task.build(hand)
+    data = mujoco.MjData(model)
+    assert task.config.hold_s == 1.0
+    task.reset(data, seed=2)
+    status = _turn_knob(task, model, data, math.degrees(task.target_angle()))
+    assert status.holding and not status.success
+    data.time += 0.8
+    assert task.status(data).holding and not task.status(data).success
+    data.time += 0.21
+    assert task.status(data).success
 
 
 def test_rotate_success_after_the_time_limit_does_not_count(hand) -> None:
@@ -355,12 +394,12 @@ def test_flip_drop_rule(flip_scene) -> None:
     assert not task.status(data).dropped
 
 
-# ---- spin: the knob at 119 and 121 degrees ----
+# ---- spin: the knob at 119 and 121 degrees (one goal, 120 degrees; drawn goals below) ----
 
 
 @pytest.fixture(scope="module")
 def spin_scene(hand):
-    return _built("spin", hand)
+    return _built("spin", hand, target_noise_deg=0.0)
 
 
 def _turn_knob(task, model, data, degrees: float) -> object:
@@ -383,7 +422,7 @@ def test_spin_succeeds_within_5_degrees_of_120(spin_scene, degrees: float, solve
 
 
 def test_spin_accumulates_whole_turns_and_honours_direction(hand) -> None:
-    task, model, data = _built("spin", hand, direction=1)
+    task, model, data = _built("spin", hand, direction=1, target_noise_deg=0.0)
     task.reset(data, seed=0)
     assert not _turn_knob(task, model, data, -120.0).success
     task.reset(data, seed=0)
@@ -412,6 +451,31 @@ def test_spin_state_carries_the_knob_angle_and_the_turn_to_its_goal(spin_scene) 
             _turn_knob(task, model, data, 30.0)
         np.testing.assert_allclose(task.object_state(data).position, hub)  # the hub does not move
         np.testing.assert_allclose(arm, 0.0, atol=1e-9)  # at 120 degrees: at the goal
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_spin_judges_and_shows_the_goal_its_reset_drew(hand, seed: int) -> None:
+    # Each reset draws its goal; the success band and the state's vector follow it.
+    task, model, data = _built("spin", hand)
+    task.reset(data, seed)
+    goal, r = math.degrees(task.target_angle()), task.config.prong_length
+    hub = data.xpos[task.body_id].copy()
+    arm = task.object_position(data) - hub
+    assert np.linalg.norm(arm) == pytest.approx(2 * r * math.sin(math.radians(goal) / 2), abs=1e-9)
+    assert not _turn_knob(task, model, data, goal - 6.0).success
+    assert _turn_knob(task, model, data, 6.0).success  # at the drawn goal
+    np.testing.assert_allclose(task.object_position(data) - hub, 0.0, atol=1e-9)
+    assert not _turn_knob(task, model, data, 6.0).success
+
+
+def test_spin_goal_options_are_checked() -> None:
+    with pytest.raises(ConfigError, match=r"^task option 'target_noise_deg' must be in \[0, target_angle_deg\)"):
+        make_task("spin", target_noise_deg=130.0)
+    with pytest.raises(ConfigError, match=r"'target_angle_deg' \+ 'target_noise_deg' must be <= 180 degrees"):
+        make_task("spin", target_angle_deg=160.0)
+    with pytest.raises(ConfigError, match=r"^task option 'tolerance_deg' must be in \(0, target_angle_deg - "):
+        make_task("spin", target_angle_deg=30.0, target_noise_deg=26.0)
+    assert make_task("spin", target_angle_deg=240.0, target_noise_deg=0.0).config.target_angle_deg == 240.0
 
 
 # ---- rewards: linear in the distance to the target pose ----
@@ -486,5 +550,5 @@ def test_a_smaller_turn_is_judged_on_a_larger_ones_rollouts_and_nothing_else() -
     assert not ninety.implied_by(make_task("rotate", target_angle_deg=180.0, friction=0.5))  # other physics
     assert not ninety.implied_by(make_task("rotate", target_angle_deg=180.0, direction=-1))  # the other way
     assert not ninety.implied_by(make_task("rotate", target_angle_deg=180.0, time_limit=30.0))
-    assert not make_task("spin").implied_by(make_task("spin", target_angle_deg=240.0))  # a band, not a threshold
+    assert not make_task("spin").implied_by(make_task("spin", target_angle_deg=150.0))  # a band, not a threshold
     assert not make_task("flip").implied_by(make_task("flip"))

@@ -172,8 +172,6 @@ class SpinGait(Gait):
     the filter keeps nearly every corner (at 30 degrees it dropped a fifth of them)."""
     finger: int = 1
     """The finger that pushes (0 index, 1 middle, 2 ring); the others hold the home pose."""
-    goal_deg: float = 120.0
-    """Turn to stop at (degrees, counter-clockwise since the first observation): the task's goal angle."""
     lead_deg: float = 20.0
     """How far (degrees about the hub) the pushed peg's centre runs ahead of the fingertip's target when the stroke
     ends: the 12 mm pad and the 7 mm peg touch at 19 mm (a chord of 24 degrees on the 45 mm circle), less the
@@ -187,35 +185,36 @@ class SpinGait(Gait):
     5/20). 6 mm keeps the pad on the peg's lower half, above its end."""
     done_deg: float = 2.5
     """Closer than this to the goal (degrees), the finger makes no further stroke and waits under the pegs."""
+    gather_deg: float = 20.0
+    """The goal point is the mean of those the observations tell while the knob is more than this far (degrees)
+    from it: each observed vector tells the goal (the reset draws it), with the tracker's noise, and the mean of a
+    stroke's reports is closer than any one; nearer the goal, or past it, one vector tells its direction poorly."""
 
     def __init__(self, home: np.ndarray, object_position: np.ndarray, **params: Any) -> None:
         Gait.__init__(self, home, object_position, **params)
         self._plan: tuple[int, list[np.ndarray]] | None = None
         self._lift = 0.0
-        self._start: float | None = None
-        self._goal: complex | None = None
-        self._last = 0.0
-        self._turned = 0.0
+        self._goals = 0j
 
-    def _see(self, obs: Observation) -> float:
-        """The knob's height (the state's z is the marker's, the hub's height) and its angle (degrees) from the
-        observed object entry: the hub plus the vector from the marked prong's goal point to its tip
-        (``SpinTask.object_position``). At the first observation the knob is ``goal_deg`` short of its goal, which
-        fixes the goal point; from then on the tip is that vector plus the goal point. The turn since the first
-        observation is accumulated from the angle."""
+    def _see(self, obs: Observation) -> tuple[float, float]:
+        """The knob's angle and the turn still to go (degrees, counter-clockwise) from the observed object entry:
+        the hub plus the vector from the marked prong's goal point to its tip (``SpinTask.object_position``), at
+        the knob's height (which sets the strokes' height).
+
+        The vector r (e^(i tip) - e^(i goal)) has length 2 r sin(turn / 2), which gives the turn to the goal
+        (the reset draws it, up to 180 degrees), and then its direction gives the goal point. The goal point is
+        fixed, so the gait keeps the mean of the goal points its observations tell (``gather_deg``); the tip is
+        the vector plus that point."""
         p = obs.object_position
         self._lift = float(p[2]) - self.hub[2]
         arm = complex(p[0] - self.hub[0], p[1] - self.hub[1])
-        if self._goal is None:
-            # arm = r (e^(i start) - e^(i goal)) = r e^(i goal) (e^(-i goal_deg) - 1)
-            chord = cmath.exp(-1j * math.radians(self.goal_deg)) - 1.0
-            self._goal = self.radius * cmath.exp(1j * (cmath.phase(arm) - cmath.phase(chord)))
-        knob = math.degrees(cmath.phase(arm + self._goal))
-        if self._start is None:
-            self._start = self._last = knob
-        self._turned += (knob - self._last + 180.0) % 360.0 - 180.0
-        self._last = knob
-        return knob
+        turn = 2.0 * math.asin(min(1.0, abs(arm) / (2.0 * self.radius)))
+        if self._goals == 0 or math.degrees(turn) > self.gather_deg:
+            # arm = r e^(i goal) (e^(-i turn) - 1): the goal point's direction is the vector's less the chord's
+            self._goals += cmath.exp(1j * (cmath.phase(arm) - cmath.phase(cmath.exp(-1j * turn) - 1.0)))
+        goal = self.radius * self._goals / abs(self._goals)
+        knob = math.degrees(cmath.phase(arm + goal))
+        return knob, (math.degrees(cmath.phase(goal)) - knob + 180.0) % 360.0 - 180.0
 
     def _point(self, deg: float, radius: float, z: float) -> np.ndarray:
         a = math.radians(deg)
@@ -224,8 +223,7 @@ class SpinGait(Gait):
 
     def _stroke(self, obs: Observation, current: np.ndarray) -> list[np.ndarray]:
         """Knots from ``current``: under the rise point, up beside the pegs, along them to ``end_deg``, down."""
-        knob = self._see(obs)
-        remaining = self.goal_deg - self._turned
+        knob, remaining = self._see(obs)
         if remaining < self.done_deg:  # at the goal: stay under the pegs
             return [current, self._point(self.end_deg, self.low_radius, self.low_z)]
         rise = (knob - self.behind_deg - self.rise_from_deg) % 120.0 + self.rise_from_deg
@@ -247,7 +245,7 @@ class SpinGait(Gait):
         g = min(1.0, max(0.0, u - k))
         tips = self.home.copy()
         f = self.finger
-        if k == 0:
+        if k == 0:  # the knob rests while the finger moves under the pegs: its reports tell the goal
             self._see(obs)
         start = self._point(self.end_deg, self.low_radius, self.low_z)
         if k == 0:  # from the home pose to where strokes end, under the pegs

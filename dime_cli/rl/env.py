@@ -142,11 +142,11 @@ def turn(quaternion: np.ndarray, start: np.ndarray) -> np.ndarray:
     """The rotation q q0^-1 (w x y z, world frame) that takes the object from its orientation ``start`` (q0) to
     ``quaternion`` (q), for one (4,) quaternion or (T, 4) rows.
 
-    Spin succeeds at a turn of 120 degrees since the reset and Rotate at 90 or 180, both from a random start (the
-    knob +-60 degrees, the cube's yaw), so the pose alone does not say how far the object has turned; ROBEL's
-    valve tasks observe their goal-relative angle for the same reason. Nothing is wrapped or sign-normalized: the
-    simulator's quaternions are continuous in time, so the turn is too (a half turn about z is (0, 0, 0, 1), a
-    whole one -1), and measured orientations would give it by the same product."""
+    Spin succeeds at the turn its reset drew (90-150 degrees) since the reset and Rotate at 90 or 180, both from a
+    random start (the knob +-60 degrees, the cube's yaw), so the pose alone does not say how far the object has
+    turned; ROBEL's valve tasks observe their goal-relative angle for the same reason. Nothing is wrapped or
+    sign-normalized: the simulator's quaternions are continuous in time, so the turn is too (a half turn about z is
+    (0, 0, 0, 1), a whole one -1), and measured orientations would give it by the same product."""
     q, q0 = np.asarray(quaternion, dtype=np.float64), np.asarray(start, dtype=np.float64)
     w1, x1, y1, z1 = np.moveaxis(q, -1, 0)
     w2, x2, y2, z2 = q0[..., 0], -q0[..., 1], -q0[..., 2], -q0[..., 3]

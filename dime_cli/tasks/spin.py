@@ -1,9 +1,11 @@
 """Spin: a three-pronged knob on a fixed vertical hinge above the fingers (ROBEL-like), turned by the fingertips.
 
-The paper's rule: success at 120 degrees of rotation within a minute. The rotation is the hinge angle since the
-reset; MuJoCo does not wrap hinge angles, so it accumulates over whole turns. The knob hangs from a fixed mount
-above the hand with its hub on the wrist z axis through ``knob_position``; a peg hangs down from the end of each
-prong, so curled fingertips can push the pegs sideways.
+The paper's rule: success at 120 degrees of rotation within a minute; here each reset draws its goal turn around
+120 degrees (``target_noise_deg``) and the knob has to stay at it (``tolerance_deg``, ``hold_s``), as ROBEL's
+randomised valve task. The rotation is the hinge angle since the reset; MuJoCo does not wrap hinge angles, so it
+accumulates over whole turns. The knob hangs from a fixed mount above the hand with its hub on the wrist z axis
+through ``knob_position``; a peg hangs down from the end of each prong, so curled fingertips can push the pegs
+sideways.
 """
 
 from __future__ import annotations
@@ -32,10 +34,23 @@ class SpinConfig(TaskConfig):
     scripted operator turns the knob 120 degrees in about 4 s, and a failing episode costs the whole limit, so the
     benchmark's 10 s keeps 50 trials per cell affordable on a small machine (raise it with
     ``dime sim --option time_limit=60``)."""
+    hold_s: float = 1.0
+    """Success has to hold this long (s): longer than the knob rests between two strokes (the finger drops under
+    the pegs, moves back and rises: 0.6-0.8 s), so a knob that passes its goal between strokes is no success, only
+    one left there. At 0.5 s, replaying one demonstration's strokes open loop succeeded on 20-25% of the tuning
+    seeds by resting in the goal's band between two strokes."""
     position_scale: float = 0.0
     """Reward per metre (the knob cannot move from its hinge, so the position term is off)."""
     target_angle_deg: float = 120.0
-    """Rotation to reach (degrees); the paper: 120."""
+    """Rotation to reach (degrees), the middle of the drawn goals (``target_noise_deg``); the paper: 120."""
+    target_noise_deg: float = 30.0
+    """Reset: the turn to reach is uniform within ``target_angle_deg`` +-this (degrees), drawn per reset as ROBEL's
+    randomised valve task (DClawTurnRandom) draws its goal. With one goal, replaying one demonstration's strokes
+    open loop turned the knob to it whenever the pegs started near that demonstration's (22% of the table's
+    trials). Measured on tuning seeds 5000-5039 with 30 demonstrations recorded for each range (and the 1 s hold):
+    +-20 let a replay that always turns about 118 degrees succeed on 22%; +-30 holds the replays of demonstrations
+    0-3 to 10-20% (random 0%, the scripted operator 100%); +-40, replay 8-18%, but INN fell to 8% (28% at +-30). At most
+    180 - ``target_angle_deg``: the state's vector tells a turn still to go up to 180 degrees."""
     direction: int = 0
     """Which way counts: +1 counter-clockwise about wrist z (seen from above), -1 clockwise, 0 either way."""
     knob_position: tuple[float, float, float] = (0.08, 0.0, 0.115)
@@ -54,7 +69,7 @@ class SpinConfig(TaskConfig):
     """Reset: the hinge's dry friction (N m) is uniform in this range: a fingertip has to press a peg with 0.2-0.7 N
     along the pegs' circle to turn the knob, so brushing past a peg (random finger motion) does not turn it."""
     tolerance_deg: float = 5.0
-    """Success: the turn is within +-this of ``target_angle_deg`` (degrees), as ROBEL's valve-turning tasks end at a
+    """Success: the turn is within +-this of the reset's goal (degrees), as ROBEL's valve-turning tasks end at a
     goal angle: overshooting fails too, so the operator has to watch the knob and stop it at the goal."""
     height_noise: float = 0.015
     """Reset: the knob's mount is raised or lowered by up to +-this (m): a valve set up anew for each session. The
@@ -74,8 +89,20 @@ class SpinConfig(TaskConfig):
             raise ConfigError(f"task option 'knob_position' must be 3 numbers (m), got {self.knob_position}")
         if min(self.prong_length, self.peg_length, self.knob_mass) <= 0:
             raise ConfigError("task options 'prong_length', 'peg_length' (m) and 'knob_mass' (kg) must be > 0")
-        if not 0 < self.tolerance_deg < self.target_angle_deg:
-            raise ConfigError(f"task option 'tolerance_deg' must be in (0, target_angle_deg), got {self.tolerance_deg}")
+        if not 0 <= self.target_noise_deg < self.target_angle_deg:
+            raise ConfigError(
+                f"task option 'target_noise_deg' must be in [0, target_angle_deg), got {self.target_noise_deg}"
+            )
+        if self.target_noise_deg > 0 and self.target_angle_deg + self.target_noise_deg > 180:
+            raise ConfigError(
+                "task options 'target_angle_deg' + 'target_noise_deg' must be <= 180 degrees when goals are drawn "
+                f"(the state tells a turn to go up to 180), got {self.target_angle_deg} + {self.target_noise_deg}"
+            )
+        if not 0 < self.tolerance_deg < self.target_angle_deg - self.target_noise_deg:
+            raise ConfigError(
+                "task option 'tolerance_deg' must be in (0, target_angle_deg - target_noise_deg), "
+                f"got {self.tolerance_deg}"
+            )
         check_range("damping_range", self.damping_range)
         check_range("friction_range", self.friction_range)
         if self.angle_noise_deg < 0 or self.height_noise < 0:
@@ -91,20 +118,33 @@ class SpinTask(Task):
     object_body = "knob"
     config: SpinConfig
 
+    def __init__(self, config: SpinConfig | None = None) -> None:
+        super().__init__(config)
+        self._target = math.radians(self.config.target_angle_deg)
+        """This reset's goal turn (rad); the middle of the range until the first reset."""
+
     @property
     def success_rule(self) -> str:
         c = self.config
         way = {0: "either way", 1: "counter-clockwise", -1: "clockwise"}[c.direction]
         return (
-            f"the knob's turn since the reset is {c.target_angle_deg:g} +- {c.tolerance_deg:g} degrees ({way})"
+            f"the knob's turn since the reset is the reset's goal{self._goals()} +- {c.tolerance_deg:g} degrees "
+            f"({way})"
             f"{self.held()}, "
             f"within {c.time_limit:g} s"
         )
+
+    def _goals(self) -> str:
+        c = self.config
+        if c.target_noise_deg == 0:
+            return f" ({c.target_angle_deg:g})"
+        return f" (uniform in {c.target_angle_deg:g} +- {c.target_noise_deg:g})"
 
     def reset_ranges(self) -> dict[str, str]:
         c = self.config
         return {
             "knob angle (deg)": f"0 +- {c.angle_noise_deg:g}",
+            "goal turn (deg)": f"{c.target_angle_deg:g} +- {c.target_noise_deg:g}",
             "knob height (m)": f"{c.knob_position[2]:g} +- {c.height_noise:g}",
             "hinge damping (N m s/rad)": f"{c.damping_range[0]:g} .. {c.damping_range[1]:g}",
             "hinge friction (N m)": f"{c.friction_range[0]:g} .. {c.friction_range[1]:g}",
@@ -191,6 +231,8 @@ class SpinTask(Task):
         model.body_pos[self.body_id, 2] = c.knob_position[2] + lift
         for g, z in self._mount:
             model.geom_pos[g, 2] = z + lift
+        # Drawn last, so that a seed's start, hinge and height are the ones it drew before goals were drawn.
+        self._target = math.radians(c.target_angle_deg + rng.uniform(-c.target_noise_deg, c.target_noise_deg))
 
     def reset_trackers(self, data: mujoco.MjData) -> None:
         super().reset_trackers(data)
@@ -205,13 +247,14 @@ class SpinTask(Task):
         return abs(turned) if self.config.direction == 0 else self.config.direction * turned
 
     def target_angle(self) -> float:
-        return math.radians(self.config.target_angle_deg)
+        """This reset's goal turn (rad): ``target_angle_deg`` +- ``target_noise_deg``, drawn by the reset."""
+        return self._target
 
     def target_position(self, data: mujoco.MjData) -> np.ndarray:
         return data.xpos[self.body_id].copy()
 
     def goal_angle(self) -> float:
-        """The hinge angle (rad) at which the knob meets its goal: the start turned by ``target_angle_deg``,
+        """The hinge angle (rad) at which the knob meets its goal: the start turned by this reset's goal turn,
         counter-clockwise unless ``direction`` is -1 (with 0, either way counts; the goal point is the
         counter-clockwise one, the way the scripted operator turns it)."""
         way = -1.0 if self.config.direction == -1 else 1.0
