@@ -128,13 +128,13 @@ class SpinTask(Task):
         c = self.config
         way = {0: "either way", 1: "counter-clockwise", -1: "clockwise"}[c.direction]
         return (
-            f"the knob's turn since the reset is the reset's goal{self._goals()} +- {c.tolerance_deg:g} degrees "
+            f"the knob's turn since the reset is the reset's goal{self._goal_words()} +- {c.tolerance_deg:g} degrees "
             f"({way})"
             f"{self.held()}, "
             f"within {c.time_limit:g} s"
         )
 
-    def _goals(self) -> str:
+    def _goal_words(self) -> str:
         c = self.config
         if c.target_noise_deg == 0:
             return f" ({c.target_angle_deg:g})"
