@@ -30,7 +30,16 @@ from dime_cli.learn.nets import (
     state_dict_arrays,
     torch,
 )
-from dime_cli.learn.policy import ACTION_DIM, POLICIES, STATE_DIM, Observation, Policy, read_npz, save_npz
+from dime_cli.learn.policy import (
+    ACTION_DIM,
+    POLICIES,
+    STATE_DIM,
+    Observation,
+    Policy,
+    TrainedOnImages,
+    read_npz,
+    save_npz,
+)
 from dime_cli.learn.train import LEARNERS
 from dime_cli.render import LEGACY_ROBOT_IMAGE_QUALITY
 
@@ -251,20 +260,10 @@ class _VisualNet(torch.nn.Module):
 
 
 @POLICIES.register("vbc")
-class VisualBCPolicy(_ChunkedPolicy):
+class VisualBCPolicy(TrainedOnImages, _ChunkedPolicy):
     """CNN from the robot image to the next fingertip targets."""
 
     kind = "vbc"
-
-    @property
-    def image_size(self) -> int:
-        """The side of the images it was trained on."""
-        return int(self.config.source_image_size)
-
-    @property
-    def image_quality(self) -> str:
-        """The look of the images it was trained on."""
-        return self.config.source_image_quality
 
     def __init__(self, task: str, config: BCConfig, a_scale: _Scaler) -> None:
         self.task, self.config, self.a_scale = task, config, a_scale
@@ -278,18 +277,14 @@ class VisualBCPolicy(_ChunkedPolicy):
         cls, demos: Demonstrations, config: BCConfig | None = None, progress: Progress | None = None
     ) -> VisualBCPolicy:
         """Fit on the demonstrations' (image, action) transitions."""
-        if demos.images is None:
-            raise ConfigError(f"visual BC needs robot images; the '{demos.task}' demonstrations have none")
         config = config or BCConfig(epochs=30)
-        config.source_image_size = int(demos.images.shape[1])
-        config.source_image_quality = demos.image_quality
+        images = cls.learn_images_of(demos, config, "visual BC")
         seed_everything(config.seed)  # the initial weights are the seed's, whatever the process ran before
         policy = cls(demos.task, config, _Scaler.fit(demos.actions, config.normalize))
         a = policy.a_scale
         y = (chunk_targets(demos.actions, demos.episode, config.chunk) - np.tile(a.mean, config.chunk)) / np.tile(
             a.std, config.chunk
         )
-        images = demos.images
         policy.losses = _train(
             policy.net, lambda idx: images_to_tensor(images[idx], config.image_size), y, config, progress
         )

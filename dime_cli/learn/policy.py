@@ -12,7 +12,7 @@ import zipfile
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -20,6 +20,9 @@ from dime_cli.errors import ConfigError, DimeError
 from dime_cli.outputs import output_folder
 from dime_cli.registry import Registry
 from dime_cli.render import ROBOT_IMAGE_QUALITY
+
+if TYPE_CHECKING:
+    from dime_cli.learn.dataset import Demonstrations
 
 STATE_DIM = 15
 """The paper's state: 4 fingertips (index, middle, ring, thumb; x, y, z) then the object position, wrist frame (m)."""
@@ -107,6 +110,34 @@ class Policy(ABC):
         if needs_image and observation.image is None:
             raise DimeError(f"this {self.kind} policy needs observation.image (a robot image); none was given")
         return state
+
+
+class TrainedOnImages:
+    """The image policies' part (VINN, visual BC; listed before :class:`Policy` in their bases): the size and look
+    of the robot images a policy learned from, kept in its config's ``source_image_size`` and
+    ``source_image_quality``, are the size and look evaluation renders for it."""
+
+    config: Any
+
+    @property
+    def image_size(self) -> int:
+        """The side of the images it was trained on."""
+        return int(self.config.source_image_size)
+
+    @property
+    def image_quality(self) -> str:
+        """The look of the images it was trained on."""
+        return str(self.config.source_image_quality)
+
+    @staticmethod
+    def learn_images_of(demos: Demonstrations, config: Any, learner: str) -> np.ndarray:
+        """``demos``' robot images, their size and look written into ``config``; a ConfigError naming
+        ``learner`` when the demonstrations have none."""
+        if demos.images is None:
+            raise ConfigError(f"{learner} needs robot images; the '{demos.task}' demonstrations have none")
+        config.source_image_size = int(demos.images.shape[1])
+        config.source_image_quality = demos.image_quality
+        return demos.images
 
 
 class StochasticPolicy(Policy):

@@ -21,7 +21,7 @@ from dime_cli.learn.byol import BYOLConfig, embed, train_byol
 from dime_cli.learn.dataset import Demonstrations
 from dime_cli.learn.knn_index import BruteForceIndex
 from dime_cli.learn.nets import ConvEncoder, load_state_arrays, state_dict_arrays
-from dime_cli.learn.policy import POLICIES, Observation, Policy, read_npz, save_npz
+from dime_cli.learn.policy import POLICIES, Observation, Policy, TrainedOnImages, read_npz, save_npz
 from dime_cli.learn.train import LEARNERS, Progress
 from dime_cli.render import LEGACY_ROBOT_IMAGE_QUALITY
 
@@ -61,20 +61,10 @@ def softmax_average(actions: np.ndarray, dist: np.ndarray, temperature: float) -
 
 
 @POLICIES.register("vinn")
-class VINNPolicy(Policy):
+class VINNPolicy(TrainedOnImages, Policy):
     """k-NN on image embeddings."""
 
     kind = "vinn"
-
-    @property
-    def image_size(self) -> int:
-        """The side of the images it was trained on."""
-        return int(self.config.source_image_size)
-
-    @property
-    def image_quality(self) -> str:
-        """The look of the images it was trained on."""
-        return self.config.source_image_quality
 
     def __init__(
         self,
@@ -98,13 +88,10 @@ class VINNPolicy(Policy):
         progress: Callable[[int, float], None] | None = None,
     ) -> VINNPolicy:
         """BYOL on the demonstrations' images, then index their embeddings."""
-        if demos.images is None:
-            raise ConfigError(f"VINN needs robot images; the '{demos.task}' demonstrations have none")
         config = config or VINNConfig()
-        config.source_image_size = int(demos.images.shape[1])
-        config.source_image_quality = demos.image_quality
-        encoder, losses = train_byol(demos.images, config.byol, progress)
-        emb = embed(encoder, demos.images, config.byol.image_size)
+        images = cls.learn_images_of(demos, config, "VINN")
+        encoder, losses = train_byol(images, config.byol, progress)
+        emb = embed(encoder, images, config.byol.image_size)
         policy = cls(demos.task, encoder, emb, demos.actions.copy(), config, _nn_scale(emb))
         policy.losses = losses
         return policy
