@@ -167,7 +167,7 @@ def _record_one(sim: TaskSim, seed: int, out: Path, config: ScriptedRecordConfig
                 _log_frame(writer, sim, t, obs.object_position)
             if config.robot_image_hz > 0 and t >= next_image - 1e-9:
                 next_image = t + 1.0 / config.robot_image_hz
-                rgb = sim.render(config.robot_image_size, quality=sim.sim_config.image_quality)
+                rgb = sim.robot_image(config.robot_image_size)
                 writer.log_robot_image(t, encode_jpeg(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), config.jpeg_quality))
             targets = policy.act(obs)
             writer.log_targets(t, targets)

@@ -101,6 +101,10 @@ class TaskSim(HandLoop):
         seen = self.object_position() if self.sim_config.privileged else self.tracker.report(self.time)
         return np.concatenate([self.fingertips().reshape(12), seen])
 
+    def robot_image(self, size: int) -> np.ndarray:
+        """A square robot image (size, size, 3) from the config's camera in the config's look (``image_quality``)."""
+        return self.render(size, quality=self.sim_config.image_quality)
+
     def observe(self) -> Observation:
         """The observation a policy gets now (with a robot image when ``image_size`` > 0)."""
         size = self.sim_config.image_size
@@ -108,7 +112,7 @@ class TaskSim(HandLoop):
         return Observation(
             self.state(),
             self.task_name,
-            self.render(size, quality=self.sim_config.image_quality) if size else None,
+            self.robot_image(size) if size else None,
             self.backend.read().q.copy(),  # the scene's hand: the loop runs on the simulated backend
             self.data.xquat[self.task.body_id].copy(),
             None if self.controller.q_goal is None else self.controller.q_goal.copy(),
