@@ -267,6 +267,19 @@ def _cases(d: Path) -> list[tuple[str, list[str], int, str]]:
             E + f"{d / 'afile'}: a file is in the way",
         ),
         ("compare-no-sequences", ["calibrate", "--compare"], 2, E + "--compare needs --sequences"),
+        (
+            "record-unknown-task-option",
+            ["record", "--operator", "scripted", "--task", "spin", "--option", "nope=1", "-o", str(d / "new")],
+            2,
+            E + "task 'spin' has no option 'nope'",
+        ),
+        (
+            "record-bad-task-option",
+            ["record", "--task", "spin", "--option", "target_noise_deg=200", "-o", str(d / "new")],
+            2,
+            E + "task option 'target_noise_deg'",
+        ),
+        ("teleop-option-without-task", ["teleop", "--task", "none", "--option", "time_limit=3"], 2, E + "--option: "),
     ]
 
 

@@ -100,6 +100,11 @@ def test_cell_run_round_trips_through_json(tmp_path: Path) -> None:
     again = CellRun.from_json(json.loads(json.dumps(run.to_json())))
     assert again.result.trials == run.result.trials and again.result.task == "spin"
     assert (again.row, again.column, again.network) == ("hold", "spin", 0)
+    assert all(90 <= t.goal_deg <= 150 for t in again.result.trials)  # spin's drawn goals, kept in the log
+    old = run.to_json()
+    for t in old["trials"]:
+        del t["goal_deg"]  # a log written before the field: it still resumes
+    assert [t.goal_deg for t in CellRun.from_json(old).result.trials] == [None, None]
 
 
 def test_rotate_90_is_judged_on_the_rotate_180_episodes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -139,3 +144,26 @@ def test_ctrl_c_inside_an_evaluation_says_only_what_the_table_kept(tmp_path: Pat
     assert result.interrupted and list(_trials(tmp_path)) == [("hold", "flip", 0)]
     assert interrupts.summary() == f"kept 1 finished cell in {tmp_path / 'cells.jsonl'}"  # not the dropped trial
     interrupts.reset()
+
+
+def test_replay_replays_demonstration_k_as_network_k(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Replay is a row per demonstration, as a learned row is one per network: its cell is a mean and spread."""
+    from dime_cli.learn import evaluate as ev
+    from dime_cli.learn.bundled import DATA_DIR
+
+    made: list[tuple[str, int]] = []
+    real = ev.make_policy
+
+    def recorded(spec, task, episode=0, *args, **kwargs):
+        made.append((spec, episode))
+        return real(spec, task, episode, *args, **kwargs)
+
+    monkeypatch.setattr(ev, "make_policy", recorded)
+    assert [k for m, _, k in planned_runs(["hold", "replay"], ["flip"], 3) if m == "replay"] == [0, 1, 2]
+    table = run_benchmark(["hold", "replay"], ["flip"], **ARGS)
+    assert made == [("hold", 0), ("replay", 0), ("replay", 1)]
+    assert "n=2" in table.cell_text("replay", "flip") and "n=" not in table.cell_text("hold", "flip")
+    for run in table.runs[1:]:  # each network's trials are those of `dime eval --policy replay --episode k`
+        policy, hz = real("replay", "flip", run.network, DATA_DIR / "flip")
+        assert ev.evaluate(policy, "flip", 2, 0, {}, hz).trials == run.result.trials
+    assert "Replay: network k replays demonstration k" in table.caption

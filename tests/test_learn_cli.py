@@ -38,6 +38,7 @@ def test_eval_runs_the_scripted_operator_with_the_gait_it_is_given(capsys: pytes
         result = json.loads(capsys.readouterr().out)
         (trial,) = result["episodes"]
         times.append(trial["time"])
+        assert trial["outcome"] == "success" and abs(trial["angle_deg"] - trial["goal_deg"]) <= 5
         assert result["settings"].get("gait", {}) == ({"push_step_deg": 30.0} if gait else {})  # says how it ran
     assert times[0] != times[1], times
 
@@ -49,6 +50,10 @@ def test_eval_takes_task_options(capsys: pytest.CaptureFixture[str]) -> None:
     assert data["task_options"] == {"time_limit": 0.5}
     assert [e["outcome"] for e in data["episodes"]] == ["timeout"] * 2
     assert all(0 < e["time"] <= 0.5 + 1e-9 for e in data["episodes"])  # the default limit is 10 s
+    goals = [e["goal_deg"] for e in data["episodes"]]  # each reset's drawn goal, 120 +- 30
+    assert all(90 <= g <= 150 for g in goals) and goals[0] != goals[1], goals
+    assert main([*args, "--option", "target_noise_deg=0", "--option", "time_limit=0.2"]) == 0
+    assert [e["goal_deg"] for e in json.loads(capsys.readouterr().out)["episodes"]] == [120.0, 120.0]
     assert main([*args, "--option", "angle=3"]) == 2
     assert "task 'spin' has no option 'angle'" in capsys.readouterr().err
 
@@ -160,6 +165,20 @@ def test_record_scripted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     bad = ["record", "--operator", "scripted", "--task", "flip", "--robot-image-quality", "glossy"]
     assert main([*bad, "--out", str(tmp_path / "bad")]) == 2 and not (tmp_path / "bad").exists()
     assert "--robot-image-quality: expected one of full, smooth, flat, got 'glossy'" in capsys.readouterr().err
+
+
+def test_record_scripted_with_task_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from dime_cli.episodes.reader import Episode
+
+    args = ["record", "--operator", "scripted", "--task", "spin", "--robot-image-hz", "0", "--seed", "3"]
+    goal = ["--option", "target_noise_deg=0", "--option", "target_angle_deg=100", "--option", "hold_s=0.2"]
+    assert main([*args, *goal, "--out", str(tmp_path)]) == 0
+    assert "\n1/1 successful\n" in capsys.readouterr().out
+    (path,) = tmp_path.glob("spin-*.mcap")
+    ep = Episode(path)
+    assert json.loads(ep.meta["task_options"]) == {"target_noise_deg": 0, "target_angle_deg": 100, "hold_s": 0.2}
+    # the operator stopped at the option's goal: a success of the default 120 +- 30 would not be judged at 100
+    assert ep.success and abs(float(ep.outcome["angle_deg"]) - 100) <= 5
 
 
 def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 from pathlib import Path
 
 import numpy as np
@@ -101,10 +102,15 @@ def test_cli_record_headless(tmp_path: Path) -> None:
             "0.5",
             "--robot-image-hz",
             "0",
+            "--option",
+            "time_limit=0.3",  # a task option: the episode ends on the task's timeout, before --max-seconds
         ]
     )
     assert code == 0
-    assert len(list(tmp_path.glob("*.mcap"))) == 1
+    (path,) = tmp_path.glob("*.mcap")
+    ep = open_episode(path)
+    assert json.loads(ep.meta["task_options"])["time_limit"] == 0.3
+    assert ep.outcome["status"] == "timeout" and float(ep.outcome["duration_s"]) < 0.45
     assert main(["record", "--task", "none", "--headless", "--out", str(tmp_path)]) == 2
 
 

@@ -300,12 +300,16 @@ def table_(
     methods: str = typer.Option(
         "hold,random,replay,scripted,inn,bc,bc-fixed,vinn,vbc",
         "--methods",
-        help="Rows, comma-separated: the baselines hold, random, replay (demonstration 0, open loop) and scripted "
-        "(the closed-loop operator), and the learners inn, bc (the paper's model), bc-fixed (normalised, noise, "
-        "chunks), vinn, vbc.",
+        help="Rows, comma-separated: the baselines hold, random, replay (open loop: demonstration k as network k) "
+        "and scripted (the closed-loop operator), and the learners inn, bc (the paper's model), bc-fixed "
+        "(normalised, noise, chunks), vinn, vbc.",
     ),
     networks: int = typer.Option(
-        3, "--networks", min=1, help="Trained networks (training seeds 0..N-1) per learned cell; INN is trained once."
+        3,
+        "--networks",
+        min=1,
+        help="Trained networks (training seeds 0..N-1) per learned cell; INN is trained once; replay replays "
+        "demonstrations 0..N-1.",
     ),
     demos: int = typer.Option(10, "--demos", min=1, help="Demonstrations per task (5, 10, 20, 30...)."),
     trials: int = typer.Option(50, "--trials", min=1, help="Evaluation episodes per network and cell."),

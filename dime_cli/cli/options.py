@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from dime_cli.cli.argv import parse_size
+from dime_cli.cli.argv import parse_options, parse_size
 from dime_cli.errors import DimeError
 from dime_cli.tasknames import task_names
 
@@ -122,6 +122,13 @@ GAIT = typer.Option(
     help="scripted: a parameter of the task's gait, KEY=VALUE (repeatable, e.g. --gait centring=0.5); its fields "
     "and defaults: dime sim --task T --info.",
 )
+TASK_OPTIONS = typer.Option(
+    [],
+    "--option",
+    metavar="KEY=VALUE",
+    help="Task option KEY=VALUE, repeatable (e.g. --option time_limit=60); the options and their defaults: "
+    "dime sim --task T --info.",
+)
 DURATION = typer.Option(None, "--duration", help="Stop after this many seconds of source time.")
 REALTIME = typer.Option(
     None,
@@ -165,8 +172,10 @@ def teleop_config(
     foxglove_host: str = "127.0.0.1",
     can_fault: str | None = None,
     can_fault_after: float = 1.0,
+    task_options: list[str] | None = None,
 ) -> TeleopConfig:
-    """A TeleopConfig from the shared options."""
+    """A TeleopConfig from the shared options; ``task_options`` are ``--option KEY=VALUE`` strings, checked here
+    against the task's config (a bad one fails before any camera, hand or file is opened)."""
     from dime_cli.teleop.session import TeleopConfig
 
     if foxglove is not None and not 0 <= foxglove <= 65535:
@@ -179,13 +188,22 @@ def teleop_config(
             raise ConfigError(f"--can-fault: expected one of {', '.join(FAULTS)}, got {can_fault!r}")
         if backend != "can" or can_interface != "virtual":
             raise ConfigError("--can-fault: only with --backend can --can-interface virtual (the emulated hand)")
+    scene = None if task.lower() == "none" else task
+    options = parse_options(task_options or [], "time_limit=60")
+    if options:
+        if scene is None:
+            raise DimeError("--option: task options need a task (--task " + ", ".join(task_choices(False)) + ")")
+        from dime_cli.tasks import make_task
+
+        make_task(scene, **options)  # a ConfigError naming the option
     return TeleopConfig(
         keypoint_runtime=keypoint_runtime,
         view_size=parse_size(view_size),
         foxglove_port=foxglove,
         foxglove_host=foxglove_host,
         source=source,
-        task=None if task.lower() == "none" else task,
+        task=scene,
+        task_options=options,
         hand=hand,
         backend=backend,
         can_interface=can_interface,

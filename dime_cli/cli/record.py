@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import typer
 
@@ -87,6 +87,7 @@ def record(
     view_size: str = o.VIEW_SIZE,
     source: str = o.SOURCE,
     task: str = o.RECORD_TASK,
+    option: list[str] = o.TASK_OPTIONS,
     hand: str = o.HAND,
     backend: str = o.BACKEND,
     can_interface: str = o.CAN_INTERFACE,
@@ -111,7 +112,8 @@ def record(
     Keys (terminal or viewer): space starts an episode, s saves it now, d discards it, q quits.
     Examples: `dime record --task rotate --source 0 --out episodes/`;
     `dime record --task rotate --source demo --headless --out episodes/`;
-    `dime record --operator scripted --task rotate --count 30 --out episodes/`.
+    `dime record --operator scripted --task rotate --count 30 --out episodes/`;
+    `dime record --operator scripted --task spin --option target_noise_deg=20 --count 30 --out spin20/`.
     """
     from dime_cli.teleop.recording import RecordConfig, record_episodes
 
@@ -143,6 +145,7 @@ def record(
         foxglove_host=foxglove_host,
         can_fault=can_fault,
         can_fault_after=can_fault_after,
+        task_options=option,
     )
     scripted = {
         "--joint-state-hz": ("joint_state_hz", joint_state_hz),
@@ -167,6 +170,7 @@ def record(
         fields = {name: value for name, value in scripted.values() if value is not None}
         _record_scripted(
             config.task,
+            config.task_options,
             count,
             out,
             seed,
@@ -194,7 +198,9 @@ def record(
     record_episodes(config, rec)
 
 
-def _record_scripted(task: str, count: int, out: Path, seed: int, cfg: ScriptedRecordConfig) -> None:
+def _record_scripted(
+    task: str, options: dict[str, Any], count: int, out: Path, seed: int, cfg: ScriptedRecordConfig
+) -> None:
     """The task's scripted operator in simulation (the learn extra's demonstrations): progress bar, success rate."""
     from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
 
@@ -217,6 +223,7 @@ def _record_scripted(task: str, count: int, out: Path, seed: int, cfg: ScriptedR
             count,
             out,
             seed=seed,
+            options=options,
             config=cfg,
             progress=lambda i, s: bar.update(job, advance=1, last=f"{s.status} {s.path.name}"),
         )

@@ -12,6 +12,7 @@ from dime_cli.cli import options as o
 def teleop(
     source: str = o.SOURCE,
     task: str = o.TASK,
+    option: list[str] = o.TASK_OPTIONS,
     hand: str = o.HAND,
     backend: str = o.BACKEND,
     can_interface: str = o.CAN_INTERFACE,
@@ -64,5 +65,6 @@ def teleop(
         foxglove_host=foxglove_host,
         can_fault=can_fault,
         can_fault_after=can_fault_after,
+        task_options=option,
     )
     run_teleop(config)

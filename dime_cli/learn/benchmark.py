@@ -4,11 +4,12 @@ Each learner is trained on the first ``demos`` demonstrations of a task (the bun
 ``networks`` times with training seeds 0, 1, ... (a deterministic learner such as INN once), and every network is
 evaluated over ``trials`` seeded episodes (seeds ``seed``, ``seed + 1``, ...; the bundled demonstrations use seeds
 from 1000, so no evaluation episode starts where a demonstration did). A learned cell reports the mean success over
-its networks and their spread; a baseline row (hold, random, replay of demonstration 0) and the scripted operator are
-evaluated once on the same seeds. The paper's figures were measured on a real hand: they are a separate table, not
-a column of this one. Output: a Markdown table, a CSV (one row per network and cell, with its training and
-evaluation seconds) and a PNG bar chart, rewritten from ``cells.jsonl``, the log every finished evaluation is
-appended to as it ends; a stopped table resumes from that log (:class:`TableFolder`).
+its networks and their spread; the baseline rows hold and random and the scripted operator are evaluated once on the
+same seeds, and replay once per network, network k replaying demonstration k (one demonstration is as arbitrary a
+draw as one trained network, so its cell is a mean and spread too). The paper's figures were measured on a real
+hand: they are a separate table, not a column of this one. Output: a Markdown table, a CSV (one row per network and
+cell, with its training and evaluation seconds) and a PNG bar chart, rewritten from ``cells.jsonl``, the log every
+finished evaluation is appended to as it ends; a stopped table resumes from that log (:class:`TableFolder`).
 """
 
 from __future__ import annotations
@@ -52,10 +53,13 @@ Such a cell's ``train_s`` and ``eval_s`` are 0 (its network and its episodes are
 BASELINE_ROWS: dict[str, str] = {
     "hold": "hold (first fingertips)",
     "random": "random targets in the demos' box, 5 Hz",
-    "replay": "replay of demonstration 0, open loop",
+    "replay": "replay of one demonstration, open loop",
     "scripted": "scripted operator (closed loop, 30 Hz)",
 }
 """Rows that are not trained: baseline name -> label."""
+
+PER_NETWORK_BASELINES = ("replay",)
+"""Baselines evaluated once per network as the learned rows are: network k of replay replays demonstration k."""
 
 METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "inn": ("INN (state)", "inn", {}),
@@ -122,7 +126,8 @@ class CellRun:
     column: str
     """Column (task and options)."""
     network: int
-    """Training seed of the network (0 for baselines and deterministic learners)."""
+    """Training seed of the network (replay: the demonstration replayed; 0 for the other baselines and deterministic
+    learners)."""
     result: EvalResult
     """Its trials."""
     train_s: float
@@ -161,7 +166,10 @@ class CellRun:
 
 
 def _networks(row: str, networks: int) -> list[int]:
-    """Training seeds a row is evaluated with: one for the baselines and deterministic learners."""
+    """Networks a row is evaluated with (training seeds; replay: demonstrations): one for the other baselines and
+    deterministic learners."""
+    if row in PER_NETWORK_BASELINES:
+        return list(range(networks))
     if row in BASELINE_ROWS or METHODS[row][1] in DETERMINISTIC:
         return [0]
     return list(range(networks))
@@ -428,7 +436,7 @@ def run_benchmark(
             _, task, task_options = COLUMNS[c]
             start = time.perf_counter()
             if m in BASELINE_ROWS:
-                policy, hz = make_policy(m, task, 0, data_dir / task)
+                policy, hz = make_policy(m, task, k, data_dir / task)  # replay: demonstration k
             else:
                 if any(key[:2] != (m, task) for key in trained_policies):
                     trained_policies.clear()  # kept for one row and task: rotate 90 and 180 share the networks
@@ -475,6 +483,8 @@ def _train(
 def _caption(methods: list[str], overrides: dict[str, dict[str, Any]] | None) -> str:
     """The settings of the learned rows (INN's weights and k, as the issue asks Table I to state)."""
     parts = []
+    if "replay" in methods:
+        parts.append("Replay: network k replays demonstration k's 5 Hz actions, open loop.")
     if "inn" in methods:
         from dime_cli.learn.inn import INNConfig
 

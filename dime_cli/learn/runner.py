@@ -36,7 +36,7 @@ import numpy as np
 from dime_cli.errors import ConfigError, DimeError
 from dime_cli.learn.policy import Observation, Policy, StochasticPolicy
 from dime_cli.learn.rollout import SimConfig, TaskSim
-from dime_cli.tasks import TaskStatus
+from dime_cli.tasks import Task, TaskStatus
 
 
 class ActionSpace(ABC):
@@ -102,6 +102,10 @@ class TrialResult:
     """Seconds until the episode ended (s)."""
     angle_deg: float
     """The task's progress angle at the end (degrees)."""
+    goal_deg: float | None = None
+    """The progress angle this episode's task asked for (degrees): 180 on flip, the turn on rotate, the reset's drawn
+    goal on spin (120 +- 30), so that a failed trial shows how far it was from its own goal (None in results
+    written before the field)."""
 
 
 @dataclass
@@ -174,7 +178,7 @@ class _Judge:
         if self.trial is None:
             status = self.task.status(self.sim.data)
             if status.done:
-                self.trial = _trial(self.seed, status.success, status)
+                self.trial = _trial(self.seed, status.success, status, self.task)
 
     def result(self) -> TrialResult:
         if self.trial is None:
@@ -182,9 +186,10 @@ class _Judge:
         return self.trial
 
 
-def _trial(seed: int, succeeded: bool, status: TaskStatus) -> TrialResult:
+def _trial(seed: int, succeeded: bool, status: TaskStatus, task: Task) -> TrialResult:
     outcome = "success" if succeeded else "dropped" if status.dropped else "timeout"
-    return TrialResult(seed, outcome, round(status.time, 3), round(float(np.degrees(status.state.angle)), 2))
+    angle, goal = (round(float(np.degrees(a)), 2) for a in (status.state.angle, task.target_angle()))
+    return TrialResult(seed, outcome, round(status.time, 3), angle, goal)
 
 
 def run_episode(sim: TaskSim, policy: Policy, job: RolloutJob) -> RolloutResult:
@@ -227,7 +232,8 @@ def _episode(sim: TaskSim, policy: Policy, job: RolloutJob, obs: Observation) ->
         if job.space.ends(steps, status):
             break
         obs = sim.observe()
-    trial = _trial(job.seed, succeeded, status)
+    assert sim.task is not None
+    trial = _trial(job.seed, succeeded, status, sim.task)
     if not job.trajectory:
         return RolloutResult(trial)
     return RolloutResult(trial, _trajectory(seen, actions, log_probs if job.noise_seed is not None else None, terms))

@@ -18,7 +18,7 @@ from collections.abc import Callable, Iterator
 from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -54,6 +54,8 @@ class TeleopConfig:
     """Frame source: a webcam index ("0"), a video file, an image folder, a landmark file (.npy/.jsonl), or "demo"."""
     task: str | None = "rotate"
     """Task scene (flip, spin, rotate), or None for the hand alone."""
+    task_options: dict[str, Any] = field(default_factory=dict)
+    """The task's config options over its defaults (``make_task(task, **task_options)``; ``--option``)."""
     hand: str = "allegro_right"
     """Bundled hand name or a hand TOML file."""
     backend: str = "mujoco"
@@ -155,6 +157,7 @@ class TeleopSession:
         loop_config = LoopConfig(
             hand=config.hand,
             task=config.task,
+            task_options=dict(config.task_options),
             backend=BackendConfig(
                 name=config.backend,
                 interface=config.can_interface,
