@@ -176,7 +176,17 @@ def test_record_scripted_with_task_options(tmp_path: Path, capsys: pytest.Captur
     assert "\n1/1 successful\n" in capsys.readouterr().out
     (path,) = tmp_path.glob("spin-*.mcap")
     ep = Episode(path)
-    assert json.loads(ep.meta["task_options"]) == {"target_noise_deg": 0, "target_angle_deg": 100, "hold_s": 0.2}
+    recorded = json.loads(ep.meta["task_options"])  # the whole config: a later default cannot change it
+    assert {k: recorded[k] for k in ("target_noise_deg", "target_angle_deg", "hold_s")} == {
+        "target_noise_deg": 0,
+        "target_angle_deg": 100,
+        "hold_s": 0.2,
+    }
+    assert recorded["time_limit"] == 10.0 and recorded["tolerance_deg"] == 5.0  # and the defaults it ran with
+    from dime_cli.loop.replay import ReplayConfig, replay_episode
+
+    replayed = replay_episode(path, ReplayConfig(speed=0, headless=True))  # the task rebuilt from the whole config
+    assert replayed.match and replayed.tip_error_max < 1e-6
     # the operator stopped at the option's goal: a success of the default 120 +- 30 would not be judged at 100
     assert ep.success and abs(float(ep.outcome["angle_deg"]) - 100) <= 5
 

@@ -136,3 +136,16 @@ def test_a_resume_takes_the_runs_settings_for_what_is_not_given_and_names_what_d
         train_run(run_config("dapg", run, True), run, resume=True)
     with pytest.raises(DimeError, match="--task: 'npg' trains on a task"):
         run_config("npg", tmp_path / "new", False)
+
+
+@pytest.mark.parametrize(
+    ("given", "message"),
+    [
+        ({"action": "bogus"}, "--action: expected one of goal, change, got 'bogus'"),
+        ({"action_hz": 7.0}, "--action-hz: expected a divisor of 300 Hz"),
+    ],
+)
+def test_a_bad_environment_setting_names_its_flag(tmp_path: Path, given: dict, message: str) -> None:
+    with pytest.raises(ConfigError, match=f"^{re.escape(message)}"):
+        run_config("ppo", tmp_path / "r", False, task="flip", **given)
+    assert not (tmp_path / "r").exists()  # refused before the run's folder is made

@@ -353,7 +353,7 @@ EPISODE_KEYS = {
     "format": "always 'dime-episode'",
     "format_version": "schema version of the file (integer)",
     "task": "task name (rotate, flip, spin)",
-    "task_options": "task options as JSON",
+    "task_options": "the task's whole config as JSON (every field, defaults included)",
     "seed": "seed of the task's reset ('' when unknown)",
     "operator": "human or scripted",
     "calibration": "calibration profile name ('' when none)",

@@ -123,10 +123,11 @@ def record_scripted(
 
 def _record_one(sim: TaskSim, seed: int, out: Path, config: ScriptedRecordConfig) -> EpisodeSummary | None:
     obs = sim.reset(seed)
+    assert sim.task is not None
     origin = sim.origin
     meta = EpisodeMeta(
         task=sim.task_name,
-        task_options=sim.options,
+        task_options=sim.task.options(),
         seed=seed,
         operator="scripted",
         calibration="",

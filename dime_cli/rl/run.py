@@ -205,6 +205,10 @@ def read_run_config(out: Path) -> RunConfig:
     return RunConfig(**{**{k: v for k, v in old.items() if k in known}, "env": env})
 
 
+ENV_FLAGS = {"action_hz": "--action-hz", "horizon_s": "--horizon", "turn": "--turn", "action": "--action"}
+"""The ``dime train`` flag of each environment setting it takes."""
+
+
 def run_config(
     method: str,
     out: Path,
@@ -242,11 +246,13 @@ def run_config(
         raise DimeError("--data: ppo learns from scratch and reads no demonstrations (bcrl and dapg do)")
     start = base if base is not None else RunConfig(method, RLEnvConfig(**env_task), steps=DEFAULT_STEPS, seeds=[0])
     given = {"action_hz": action_hz, "horizon_s": horizon_s, "turn": turn, "action": action}
-    env = replace(
-        start.env,
-        **env_task,
-        **{k: v for k, v in given.items() if v is not None},
-    )
+    try:
+        env = replace(start.env, **env_task, **{k: v for k, v in given.items() if v is not None})
+    except ConfigError as exc:  # name the flag the user typed, not the config field behind it
+        name, _, rest = str(exc).partition(":")
+        if given.get(name) is None:
+            raise
+        raise ConfigError(f"{ENV_FLAGS[name]}:{rest}") from None
     return RunConfig(
         method=method,
         env=env,

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, fields
-from typing import ClassVar
+from dataclasses import asdict, dataclass, fields
+from typing import Any, ClassVar
 
 import mujoco
 import numpy as np
@@ -246,6 +246,11 @@ class Task(ABC):
         mujoco.mj_forward(model, data)
         self.reset_trackers(data)
         return self.object_state(data)
+
+    def options(self) -> dict[str, Any]:
+        """Every field of this task's config: what an episode records as its ``task_options``, the whole config,
+        so that a default changed later does not change what a recorded episode was."""
+        return asdict(self.config)
 
     @property
     def success_rule(self) -> str:

@@ -8,7 +8,6 @@ samples the 5 Hz (state, action) transitions and applies the 2 cm filter itself.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -140,7 +139,7 @@ def _meta(session: TeleopSession, config: RecordConfig, seed: int) -> EpisodeMet
 
     tc = session.config
     profile = Path(tc.profile) if tc.profile else default_profile_path(session.desc.name)
-    options = dataclasses.asdict(session.task.config) if session.task is not None else {}
+    options = session.task.options() if session.task is not None else {}
     return EpisodeMeta(
         task=session.task.name if session.task is not None else "none",  # a variant's options are in task_options
         task_options=options,
