@@ -73,8 +73,10 @@ def test_each_rl_method_trains_and_plots(method: str, tmp_path: Path, capsys: py
     fig = tmp_path / "fig.png"
     assert main(["plot", "curves", str(run), "--out", str(fig)]) == 0
     assert fig.stat().st_size > 1000 and "wall clock per seed" in capsys.readouterr().out
-    assert main(["plot", "curves", str(run), "--out", str(fig), "--markdown"]) == 0
-    row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith(f"| {method.upper()} |"))
+    assert main(["plot", "curves", str(run), "--out", str(fig), "--markdown", "--baselines", "--trials", "1"]) == 0
+    printed = capsys.readouterr().out
+    assert "baselines on flip, success on the held-out seeds 0-0: hold 0%, random " in printed  # hold never succeeds
+    row = next(line for line in printed.splitlines() if line.startswith(f"| {method.upper()} |"))
     assert row.startswith(f"| {method.upper()} | flip | 35-d | ") and "horizon=0.3 s" in row and " | 2 | 3 | " in row
 
 

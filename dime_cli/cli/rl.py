@@ -94,7 +94,9 @@ def curves(
     runs: list[Path] = typer.Argument(..., help="Run folders written by 'dime train ppo|bcrl|dapg|npg'."),
     out: Path = typer.Option(..., "--out", "-o", help="PNG to write."),
     baselines: bool = typer.Option(
-        False, "--baselines", help="Also evaluate the hold and random baselines on each task and draw them."
+        False,
+        "--baselines",
+        help="Also evaluate the hold and random baselines on each task, draw them and print their success.",
     ),
     trials: int = typer.Option(10, "--trials", min=1, help="--baselines: evaluation episodes per baseline."),
     metric: str = typer.Option(
@@ -126,4 +128,7 @@ def curves(
         for s in summaries:
             table.add_row(*s.cells())
         console.print(table)
+    for task, rates in lines.items():
+        figures = ", ".join(f"{name} {100 * rate:.0f}%" for name, rate in rates.items())
+        console.print(f"baselines on {task}, success on the held-out seeds 0-{trials - 1}: {figures}")
     console.print(f"wrote {out}")
